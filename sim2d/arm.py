@@ -1,0 +1,175 @@
+"""The arm as plain, frozen data: the one description the plant is built from.
+
+The paper's HILS arm has four links with the base link fixed, so three revolute joints act in the
+Y-Z plane (section 3.1). The paper gives no link dimensions, so the defaults below are chosen, not
+quoted: the proportions of a small industrial arm (upper arm, forearm, wrist) sized so that the peg
+and plate tasks sit mid-workspace, with masses of hollow aluminium links carrying their motors and
+inertias of uniform rods about their centres of mass (m l^2 / 12). Friction defaults are of the order
+of a harmonic-drive joint's output-side friction (a few N m Coulomb), large enough that ignoring it
+visibly corrupts a model-based force law, which is the paper's argument for the inner position loop.
+
+Frames: world Y horizontal, Z up, gravity -Z. Each link's local frame has its origin at its proximal
+joint and its x axis along the link; body angles are about +X (counter-clockwise seen with Y right,
+Z up). q_i is the angle of link i relative to link i-1 (q_1 relative to world +Y).
+The tool is rigidly mounted on link 3's flange (its distal end) and its axis continues link 3's axis;
+its tool centre point (TCP) lies ``tool.length_m`` beyond the flange on that axis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+N_JOINTS = 3
+
+
+def _check_positive(owner: str, name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{owner}.{name} must be a finite number > 0, got {value!r}")
+
+
+def _check_non_negative(owner: str, name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ValueError(f"{owner}.{name} must be a finite number >= 0, got {value!r}")
+
+
+def _check_triple(owner: str, name: str, values: tuple) -> None:
+    if len(values) != N_JOINTS:
+        raise ValueError(f"{owner}.{name} must have {N_JOINTS} entries, got {values!r}")
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """One rigid link: ``com_m`` is the centre of mass's distance from the proximal joint along the
+    link axis, ``inertia_kgm2`` the in-plane moment of inertia about the centre of mass."""
+
+    length_m: float
+    mass_kg: float
+    com_m: float
+    inertia_kgm2: float
+
+    def __post_init__(self) -> None:
+        for name in ("length_m", "mass_kg", "inertia_kgm2"):
+            _check_positive("link", name, getattr(self, name))
+        _check_non_negative("link", "com_m", self.com_m)
+
+
+def uniform_link(length_m: float, mass_kg: float) -> LinkParams:
+    """A uniform rod: centre of mass mid-length, inertia m l^2 / 12."""
+    return LinkParams(length_m, mass_kg, length_m / 2, mass_kg * length_m**2 / 12)
+
+
+TOOL_SHAPES = ("peg", "plate")
+
+
+@dataclass(frozen=True)
+class ToolParams:
+    """The tool on the wrist flange.
+
+    ``shape`` 'peg': a cylinder of diameter ``width_m`` along the tool axis, TCP at its tip.
+    ``shape`` 'plate': a plate of ``width_m`` across the tool axis and ``thickness_m`` along it,
+    TCP at the centre of its outer face. ``com_m`` is measured from the flange along the tool axis.
+    """
+
+    shape: str
+    length_m: float
+    width_m: float
+    mass_kg: float
+    com_m: float
+    inertia_kgm2: float
+    thickness_m: float = 0.01
+    tip_chamfer_m: float = 0.0005
+
+    def __post_init__(self) -> None:
+        if self.shape not in TOOL_SHAPES:
+            raise ValueError(f"tool.shape must be one of {TOOL_SHAPES}, got {self.shape!r}")
+        for name in ("length_m", "width_m", "mass_kg", "inertia_kgm2", "thickness_m"):
+            _check_positive("tool", name, getattr(self, name))
+        _check_non_negative("tool", "com_m", self.com_m)
+        _check_non_negative("tool", "tip_chamfer_m", self.tip_chamfer_m)
+        if self.shape == "plate" and self.thickness_m > self.length_m:
+            raise ValueError(
+                f"tool.thickness_m must be <= tool.length_m for a plate, got {self.thickness_m!r}"
+            )
+
+
+def peg_tool(diameter_mm: float = 30.0) -> ToolParams:
+    """The paper's 30 mm rod (Table 2), 100 mm long, aluminium with its adapter: 0.5 kg."""
+    length_m, mass_kg = 0.10, 0.5
+    return ToolParams(
+        shape="peg",
+        length_m=length_m,
+        width_m=diameter_mm / 1000,
+        mass_kg=mass_kg,
+        com_m=length_m / 2,
+        inertia_kgm2=mass_kg * length_m**2 / 12,
+    )
+
+
+def plate_tool() -> ToolParams:
+    """The plate-shaped end-effector of section 3.3: a 100 mm x 10 mm plate on a 50 mm stand-off."""
+    length_m, mass_kg, width_m = 0.06, 0.4, 0.10
+    return ToolParams(
+        shape="plate",
+        length_m=length_m,
+        width_m=width_m,
+        mass_kg=mass_kg,
+        com_m=length_m - 0.005,
+        inertia_kgm2=mass_kg * width_m**2 / 12,
+        thickness_m=0.01,
+    )
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """Per-joint friction of the plant: Coulomb with true stiction (a joint at rest stays at rest
+    while the torque on it is below ``coulomb_nm``) plus viscous ``viscous_nms * qd``."""
+
+    coulomb_nm: tuple[float, float, float] = (2.0, 1.5, 0.5)
+    viscous_nms: tuple[float, float, float] = (1.0, 0.6, 0.2)
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        _check_triple("friction", "coulomb_nm", self.coulomb_nm)
+        _check_triple("friction", "viscous_nms", self.viscous_nms)
+        for i, (c, v) in enumerate(zip(self.coulomb_nm, self.viscous_nms)):
+            _check_non_negative("friction", f"coulomb_nm[{i}]", c)
+            _check_non_negative("friction", f"viscous_nms[{i}]", v)
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """The whole arm: three links, the tool, friction, joint and actuator limits, base position."""
+
+    links: tuple[LinkParams, LinkParams, LinkParams] = (
+        uniform_link(0.45, 8.0),
+        uniform_link(0.40, 5.0),
+        uniform_link(0.10, 1.5),
+    )
+    tool: ToolParams = field(default_factory=peg_tool)
+    friction: JointFriction = JointFriction()
+    q_min_rad: tuple[float, float, float] = (-math.radians(170), -math.radians(160), -math.radians(160))
+    q_max_rad: tuple[float, float, float] = (math.radians(170), math.radians(160), math.radians(160))
+    tau_max_nm: tuple[float, float, float] = (150.0, 80.0, 20.0)
+    base_yz_m: tuple[float, float] = (0.0, 0.0)
+    gravity_mps2: float = 9.81
+
+    def __post_init__(self) -> None:
+        _check_triple("arm", "links", self.links)
+        _check_triple("arm", "q_min_rad", self.q_min_rad)
+        _check_triple("arm", "q_max_rad", self.q_max_rad)
+        _check_triple("arm", "tau_max_nm", self.tau_max_nm)
+        for i in range(N_JOINTS):
+            lo, hi = self.q_min_rad[i], self.q_max_rad[i]
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"arm.q_min_rad[{i}] must be < arm.q_max_rad[{i}], got {lo!r}, {hi!r}")
+            _check_positive("arm", f"tau_max_nm[{i}]", self.tau_max_nm[i])
+        if len(self.base_yz_m) != 2 or not all(math.isfinite(v) for v in self.base_yz_m):
+            raise ValueError(f"arm.base_yz_m must be two finite numbers, got {self.base_yz_m!r}")
+        _check_non_negative("arm", "gravity_mps2", self.gravity_mps2)
+
+    def with_tool(self, tool: ToolParams) -> "ArmParams":
+        return replace(self, tool=tool)
+
+    def with_friction(self, enabled: bool) -> "ArmParams":
+        return replace(self, friction=replace(self.friction, enabled=enabled))

@@ -1,0 +1,438 @@
+"""The plant: the paper's arm and its environment in Pymunk, stepped one control tick at a time.
+
+Everything that runs per physics substep runs inside Chipmunk, in C:
+
+- joint actuators are rotary springs of negligible stiffness whose rest angle is set once per tick
+  so that they apply the commanded torque, equal and opposite on the two links of a joint;
+- Coulomb friction with true stiction is a zero-rate motor between adjacent links whose maximum
+  torque is the Coulomb level; viscous friction is a zero-stiffness damped rotary spring;
+- joint limits are rotary limit joints.
+
+Readings are taken once per tick, from the tick's last substep, as a sampling sensor would: the
+contact wrench from that substep's contact impulses (per contact point, so its moment is exact), and
+the wrist wrench from the tool's momentum balance over that substep (see ``_wrist_wrench``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+from pymunk import batch
+from pymunk._chipmunk_cffi import ffi, lib
+
+from .arm import N_JOINTS, ArmParams
+from .scenes import PegScene, PlateScene, Scene, check_tool_fits
+from .sensor import SensorParams, WristSensor
+
+# A torque source as a rotary spring: torque = K (rest - q); with K this small, the change of q
+# within one tick alters the torque by ~1e-11 N m.
+_ACTUATOR_STIFFNESS = 1e-9
+# cpSimpleMotor = cpConstraint (13 words) + rate, iSum, jAcc: the signed friction impulse, which
+# Pymunk only exposes as a magnitude. Checked against that magnitude on every read.
+_MOTOR_JACC_WORD = 15
+_ARBITER_FIELDS = (
+    batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.CONTACT_COUNT
+    | batch.ArbiterFields.TOTAL_IMPULSE | batch.ArbiterFields.POINT_A_1 | batch.ArbiterFields.POINT_B_1
+    | batch.ArbiterFields.DISTANCE_1 | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2
+    | batch.ArbiterFields.DISTANCE_2
+)  # per arbiter: 3 ints (A id, B id, count) and 12 floats, point 2 zero-filled when count is 1
+_WORD = np.dtype(np.uintp).itemsize
+_TOOL_CATEGORY = 0b01
+PLATE_CORNER_RADIUS_M = 0.001
+_ENV_CATEGORY = 0b10
+
+
+@dataclass(frozen=True)
+class PhysicsParams:
+    """Time stepping: a control tick of ``dt`` s is ``substeps`` Pymunk steps of ``iterations``."""
+
+    dt: float = 1e-3
+    substeps: int = 10
+    iterations: int = 50
+    collision_slop_m: float = 1e-7
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"physics.dt must be > 0, got {self.dt!r}")
+        for name in ("substeps", "iterations"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"physics.{name} must be an integer >= 1, got {value!r}")
+        if not (math.isfinite(self.collision_slop_m) and self.collision_slop_m >= 0):
+            raise ValueError(f"physics.collision_slop_m must be >= 0, got {self.collision_slop_m!r}")
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """One tick's truth and sensing. World frame (Y, Z, about X), SI units.
+
+    ``contact_wrench``: the wrench the environment exerts on the tool, moment about the TCP.
+    ``wrist_wrench_world``: the true wrench the tool exerts on the flange, moment about the flange.
+    ``wrench_sensor``: what the sensor reports of it, in the sensor frame (see ``sensor.py``).
+    ``tau_friction``: the friction torque the plant applied on each joint (opposing its motion).
+    """
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    tau_friction: np.ndarray
+    ee: np.ndarray
+    contact_wrench: np.ndarray
+    wrist_wrench_world: np.ndarray
+    wrench_sensor: np.ndarray
+    sensor_saturated: bool
+    n_contacts: int
+    max_penetration_m: float
+
+
+def _cross(a: tuple[float, float], b: tuple[float, float]) -> float:
+    return a[0] * b[1] - a[1] * b[0]
+
+
+class Plant:
+    """The arm of ``arm`` in ``scene``, starting at rest at joint angles ``q0``."""
+
+    def __init__(
+        self,
+        arm: ArmParams,
+        scene: Scene,
+        q0: np.ndarray,
+        *,
+        physics: PhysicsParams = PhysicsParams(),
+        sensor: SensorParams = SensorParams(),
+        seed: int = 0,
+    ) -> None:
+        check_tool_fits(scene, arm.tool.width_m)
+        if isinstance(scene, PegScene) != (arm.tool.shape == "peg"):
+            raise ValueError(f"scene.kind {scene.kind!r} needs the matching tool, got tool.shape {arm.tool.shape!r}")
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (N_JOINTS,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 must be {N_JOINTS} finite joint angles, got {q0!r}")
+        self.arm, self.scene, self.physics = arm, scene, physics
+        self.t = 0.0
+        self._h = physics.dt / physics.substeps
+        self.sensor = WristSensor(sensor, physics.dt, seed)
+
+        self.space = space = pymunk.Space()
+        space.gravity = (0.0, -arm.gravity_mps2)
+        space.iterations = physics.iterations
+        space.collision_slop = physics.collision_slop_m
+        space.sleep_time_threshold = float("inf")
+        self._build_arm()
+        self._build_environment()
+        self._arbiter_buf = batch.Buffer()
+        # pymunk.batch.get_space_arbiters, minus its per-call allocations (~2 us each substep)
+        self._batch_data = ffi.new("pmBatchedData *")
+        self._batch_data.fields = _ARBITER_FIELDS.value
+        self._batch_data.floatArray = self._arbiter_buf._float_arr
+        self._batch_data.intArray = self._arbiter_buf._int_arr
+        self._batch_iterator = ffi.addressof(lib, "pmSpaceArbiterIteratorFuncBatched")
+        self._tool_body_id = self.links[2].id
+        self.set_state(q0, np.zeros(N_JOINTS))
+        self._tau = np.zeros(N_JOINTS)
+
+    # --- construction -------------------------------------------------------------------------
+
+    def _build_arm(self) -> None:
+        arm, space = self.arm, self.space
+        tool = arm.tool
+        l3 = arm.links[2]
+        self.links: list[pymunk.Body] = []
+        for i, link in enumerate(arm.links):
+            if i < 2:
+                body = pymunk.Body(link.mass_kg, link.inertia_kgm2)
+                body.center_of_gravity = (link.com_m, 0.0)
+            else:  # link 3 carries the tool: one rigid body, the tool's share tracked for the sensor
+                tool_com = l3.length_m + tool.com_m
+                mass = l3.mass_kg + tool.mass_kg
+                com = (l3.mass_kg * l3.com_m + tool.mass_kg * tool_com) / mass
+                inertia = (
+                    l3.inertia_kgm2 + l3.mass_kg * (l3.com_m - com) ** 2
+                    + tool.inertia_kgm2 + tool.mass_kg * (tool_com - com) ** 2
+                )
+                body = pymunk.Body(mass, inertia)
+                body.center_of_gravity = (com, 0.0)
+            self.links.append(body)
+        space.add(*self.links)
+
+        self._tcp_local = (l3.length_m + tool.length_m, 0.0)
+        self._flange_local = (l3.length_m, 0.0)
+        self._tool_com_local = (l3.length_m + tool.com_m, 0.0)
+        self._tool_shapes = self._tool_collision_shapes()
+        for shape in self._tool_shapes:
+            shape.friction = self.scene.contact_mu
+            shape.filter = pymunk.ShapeFilter(categories=_TOOL_CATEGORY, mask=_ENV_CATEGORY)
+        space.add(*self._tool_shapes)
+
+        self._pivots, self._actuators, self._coulomb, self._viscous = [], [], [], []
+        for i in range(N_JOINTS):
+            parent = space.static_body if i == 0 else self.links[i - 1]
+            child = self.links[i]
+            # anchors in each body's frame: the joint is the parent's distal end and the child's origin
+            anchor_parent = arm.base_yz_m if i == 0 else (arm.links[i - 1].length_m, 0.0)
+            pivot = pymunk.PivotJoint(parent, child, anchor_parent, (0.0, 0.0))
+            actuator = pymunk.DampedRotarySpring(child, parent, 0.0, _ACTUATOR_STIFFNESS, 0.0)
+            limit = pymunk.RotaryLimitJoint(parent, child, arm.q_min_rad[i], arm.q_max_rad[i])
+            space.add(pivot, actuator, limit)
+            self._pivots.append(pivot)
+            self._actuators.append(actuator)
+            if arm.friction.enabled and arm.friction.coulomb_nm[i] > 0:
+                motor = pymunk.SimpleMotor(child, parent, 0.0)
+                motor.max_force = arm.friction.coulomb_nm[i]
+                space.add(motor)
+                self._coulomb.append((i, motor, ffi.cast("double *", motor._constraint)))
+            if arm.friction.enabled and arm.friction.viscous_nms[i] > 0:
+                space.add(pymunk.DampedRotarySpring(child, parent, 0.0, 0.0, arm.friction.viscous_nms[i]))
+                self._viscous.append((i, arm.friction.viscous_nms[i]))
+
+    def _tool_collision_shapes(self) -> list[pymunk.Shape]:
+        """The tool's collision geometry in link 3's frame (x along the tool axis from joint 3).
+
+        The peg is one convex polygon with a chamfered tip. The plate meets a flat wall only at the
+        rounded corners of its outer face, so it collides through two small circles there: each
+        contact is then a single point and its moment about the TCP exact."""
+        tool, body, x0 = self.arm.tool, self.links[2], self.arm.links[2].length_m
+        r, x1 = tool.width_m / 2, x0 + tool.length_m
+        if tool.shape == "peg":
+            c = min(tool.tip_chamfer_m, r / 2)
+            return [pymunk.Poly(body, [(x0, -r), (x1 - c, -r), (x1, -r + c), (x1, r - c), (x1 - c, r), (x0, r)])]
+        corner = PLATE_CORNER_RADIUS_M
+        return [pymunk.Circle(body, corner, (x1 - corner, side * (r - corner))) for side in (-1, 1)]
+
+    def _build_environment(self) -> None:
+        scene, space = self.scene, self.space
+        polygons = scene.polygons()
+        mount = scene.mount
+        if mount.rigid:
+            body, origin = space.static_body, (0.0, 0.0)
+        else:
+            origin = (scene.entry_y_m, scene.axis_z_m) if isinstance(scene, PegScene) else (
+                scene.wall_y_m, scene.wall_center_z_m)
+            body = pymunk.Body(mount.mass_kg, mount.mass_kg * 0.01)
+            body.position = origin
+            space.add(body)
+            lever = 1.0  # springs anchored 1 m away act along Y and Z for small displacements
+            sag = mount.mass_kg * self.arm.gravity_mps2 / mount.stiffness_n_per_m  # preload: no sag
+            y_spring = pymunk.DampedSpring(space.static_body, body, (origin[0] - lever, origin[1]), (0.0, 0.0),
+                                           lever, mount.stiffness_n_per_m, mount.damping_ns_per_m)
+            z_spring = pymunk.DampedSpring(space.static_body, body, (origin[0], origin[1] - lever), (0.0, 0.0),
+                                           lever + sag, mount.stiffness_n_per_m, mount.damping_ns_per_m)
+            space.add(y_spring, z_spring, pymunk.GearJoint(space.static_body, body, 0.0, 1.0))
+        self.environment_body = body
+        self._env_origin = origin
+        for name, vertices in polygons.items():
+            local = [(y - origin[0], z - origin[1]) for y, z in vertices]
+            shape = pymunk.Poly(body, local)
+            shape.friction = 1.0  # Chipmunk multiplies the two shapes' coefficients
+            shape.filter = pymunk.ShapeFilter(categories=_ENV_CATEGORY, mask=_TOOL_CATEGORY)
+            space.add(shape)
+
+    # --- state -------------------------------------------------------------------------------
+
+    def set_state(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Place every link at joint angles ``q`` with joint velocities ``qd`` (consistent with the
+        joints, so the solver starts with no error to correct)."""
+        joint = np.array(self.arm.base_yz_m, dtype=float)
+        angle = omega = 0.0
+        joint_vel = np.zeros(2)
+        for i, body in enumerate(self.links):
+            angle += q[i]
+            omega += qd[i]
+            body.angle = angle
+            body.position = tuple(joint)
+            body.angular_velocity = omega
+            c, s = math.cos(angle), math.sin(angle)
+            r_cog = np.array([c * body.center_of_gravity.x, s * body.center_of_gravity.x])
+            body.velocity = tuple(joint_vel + omega * np.array([-r_cog[1], r_cog[0]]))
+            length = self.arm.links[i].length_m
+            r_next = np.array([c * length, s * length])
+            joint_vel = joint_vel + omega * np.array([-r_next[1], r_next[0]])
+            joint = joint + r_next
+        self.space.reindex_shapes_for_body(self.links[2])
+        self._q = np.asarray(q, dtype=float).copy()
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        a1, a2, a3 = (b.angle for b in self.links)
+        w1, w2, w3 = (b.angular_velocity for b in self.links)
+        return np.array([a1, a2 - a1, a3 - a2]), np.array([w1, w2 - w1, w3 - w2])
+
+    def tcp_pose(self) -> np.ndarray:
+        body = self.links[2]
+        p = body.local_to_world(self._tcp_local)
+        return np.array([p.x, p.y, body.angle])
+
+    # --- stepping ----------------------------------------------------------------------------
+
+    def step(self, tau: np.ndarray) -> PlantState:
+        """Apply joint torques ``tau`` (N m, clipped to the actuator limits) for one tick."""
+        tau_max = self.arm.tau_max_nm
+        tau = [min(max(float(tau[i]), -tau_max[i]), tau_max[i]) for i in range(N_JOINTS)]
+        if not all(math.isfinite(v) for v in tau):
+            raise FloatingPointError(f"non-finite joint torque commanded: {tau!r}")
+        q = self._q
+        for i, actuator in enumerate(self._actuators):
+            actuator.rest_angle = q[i] + tau[i] / _ACTUATOR_STIFFNESS
+        self._tau = np.array(tau)  # as applied, after saturation
+        link3 = self.links[2]
+        tool_velocity_before, w_before = self._tool_com_velocity(), link3.angular_velocity
+        # Chipmunk's step directly: Pymunk's Space.step only adds bookkeeping for objects added or
+        # removed during a step, which the plant never does.
+        h, raw_space, buf = self._h, self.space._space, self._arbiter_buf
+        step, each_arbiter, iterator, data = lib.cpSpaceStep, lib.cpSpaceEachCachedArbiter, self._batch_iterator, self._batch_data
+        buf.clear()
+        for _ in range(self.physics.substeps - 1):
+            step(raw_space, h)
+            each_arbiter(raw_space, iterator, data)
+        rows_before_last = len(buf.int_buf()) // (3 * _WORD)
+        step(raw_space, h)
+        each_arbiter(raw_space, iterator, data)
+        self.t += self.physics.dt
+        return self._observe(tool_velocity_before, w_before, rows_before_last)
+
+    def _tool_com_velocity(self) -> tuple[float, float]:
+        v = self.links[2].velocity_at_local_point(self._tool_com_local)
+        return v.x, v.y
+
+    def _contacts(self, rows_before_last: int, tcp: tuple[float, float]) -> tuple[np.ndarray, int, float]:
+        """The tick's mean contact wrench on the tool (world, moment about the TCP), the number of
+        contact points at its end, and the deepest penetration over all its substeps (m).
+
+        Each arbiter's impulse is summed over the substeps and applied at the midpoint of its
+        contacts, which is exact for the usual one-point contacts. For a two-point (line) contact
+        the split between its ends is read from Chipmunk at the last substep and that correction
+        is held over the tick."""
+        # plain floats: a tick has ~10 rows, where numpy's per-call overhead costs 5x a loop
+        floats = memoryview(self._arbiter_buf.float_buf()).cast("d")
+        ints = memoryview(self._arbiter_buf.int_buf()).cast("P")
+        tool = self._tool_body_id
+        j_y = j_z = torque = depth = 0.0  # torque about the world origin
+        count = 0
+        last_y = last_z = last_torque = 0.0
+        line_contact_at_end = False
+        for row in range(len(ints) // 3):
+            n_points = ints[3 * row + 2]
+            if n_points == 0:
+                continue
+            f = 12 * row
+            sign = 1.0 if ints[3 * row] == tool else -1.0  # the impulse acts on body A
+            iy, iz = sign * floats[f], sign * floats[f + 1]
+            if n_points == 1:
+                py, pz = (floats[f + 2] + floats[f + 4]) / 2, (floats[f + 3] + floats[f + 5]) / 2
+                deepest = floats[f + 6]
+            else:
+                py = (floats[f + 2] + floats[f + 4] + floats[f + 7] + floats[f + 9]) / 4
+                pz = (floats[f + 3] + floats[f + 5] + floats[f + 8] + floats[f + 10]) / 4
+                deepest = min(floats[f + 6], floats[f + 11])
+            row_torque = py * iz - pz * iy
+            j_y, j_z, torque = j_y + iy, j_z + iz, torque + row_torque
+            depth = max(depth, -deepest)
+            if row >= rows_before_last:
+                count += n_points
+                last_y, last_z, last_torque = last_y + iy, last_z + iz, last_torque + row_torque
+                line_contact_at_end |= n_points == 2
+        moment = torque - (tcp[0] * j_z - tcp[1] * j_y)
+        if line_contact_at_end:
+            midpoint = last_torque - (tcp[0] * last_z - tcp[1] * last_y)
+            moment += (self._last_substep_moment(tcp) - midpoint) * self.physics.substeps
+        dt = self.physics.dt
+        return np.array([j_y / dt, j_z / dt, moment / dt]), count, depth
+
+    def _last_substep_moment(self, tcp: tuple[float, float]) -> float:
+        """The last substep's contact impulse moment about the TCP from each contact point's own
+        impulse (Chipmunk's jnAcc, jtAcc), which Pymunk's API does not expose."""
+        link3_ptr = self.links[2]._body
+        moment = 0.0
+
+        def visit(arbiter: pymunk.Arbiter) -> None:
+            nonlocal moment
+            raw = arbiter._arbiter
+            sign = 1.0 if raw.body_b == link3_ptr else -1.0  # Chipmunk's contact impulse acts on b
+            n = raw.n
+            points = arbiter.contact_point_set.points
+            for k in range(raw.count):
+                contact = raw.contacts[k]
+                jy = sign * (n.x * contact.jnAcc - n.y * contact.jtAcc)
+                jz = sign * (n.y * contact.jnAcc + n.x * contact.jtAcc)
+                p = (points[k].point_a + points[k].point_b) / 2
+                moment += (p.x - tcp[0]) * jz - (p.y - tcp[1]) * jy
+
+        self.links[2].each_arbiter(visit)
+        return moment
+
+    def _wrist_wrench(self, contact: np.ndarray, axis: tuple[float, float, float, float],
+                      tool_velocity: tuple[tuple[float, float], tuple[float, float]], alpha: float
+                      ) -> tuple[float, float, float]:
+        """The wrench the tool exerts on the flange over the tick (world frame, moment about the
+        flange), from the tool's momentum balance: m_t a_c = F_contact + m_t g + F_wrist->tool and
+        I_t alpha = M_contact + M_wrist->tool, moments about the tool's centre of mass c.
+
+        ``axis`` is link 3's origin and direction (y, z, cos, sin); flange, tool COM and TCP lie on it."""
+        tool, dt = self.arm.tool, self.physics.dt
+        (vy0, vz0), (vy1, vz1) = tool_velocity
+        m = tool.mass_kg
+        fy = m * (vy1 - vy0) / dt - contact[0]
+        fz = m * (vz1 - vz0) / dt + m * self.arm.gravity_mps2 - contact[1]
+        _, _, cos, sin = axis
+        com_to_tcp = tool.length_m - tool.com_m  # distances along the tool axis
+        m_contact_c = contact[2] + com_to_tcp * (cos * contact[1] - sin * contact[0])
+        mx = tool.inertia_kgm2 * alpha - m_contact_c + tool.com_m * (cos * fz - sin * fy)
+        return -fy, -fz, -mx
+
+    def _friction_torques(self, qd: np.ndarray) -> np.ndarray:
+        """The last substep's friction torque on each joint (N m): the stiction motor's signed
+        impulse over the substep, plus the viscous term."""
+        tau_f = np.zeros(N_JOINTS)
+        for i, motor, words in self._coulomb:
+            j_acc = words[_MOTOR_JACC_WORD]
+            if abs(abs(j_acc) - motor.impulse) > 1e-12 * max(1.0, motor.impulse):
+                raise RuntimeError("Chipmunk's cpSimpleMotor layout changed: update _MOTOR_JACC_WORD")
+            tau_f[i] = -j_acc / self._h  # the motor's impulse on its first body, the child link
+        for i, damping in self._viscous:
+            tau_f[i] -= damping * qd[i]
+        return tau_f
+
+    def _observe(self, tool_velocity_before: tuple[float, float], w_before: float,
+                 rows_before_last: int) -> PlantState:
+        l1, l2, l3 = self.links
+        a1, a2, a3 = l1.angle, l2.angle, l3.angle
+        w1, w2, w3 = l1.angular_velocity, l2.angular_velocity, l3.angular_velocity
+        q = np.array([a1, a2 - a1, a3 - a2])
+        qd = np.array([w1, w2 - w1, w3 - w2])
+        self._q = q
+        origin = l3.position
+        cos, sin = math.cos(a3), math.sin(a3)
+        reach = self._tcp_local[0]
+        tcp = (origin.x + reach * cos, origin.y + reach * sin)
+        contact, count, depth = self._contacts(rows_before_last, tcp)
+        tool_velocity = (tool_velocity_before, self._tool_com_velocity())
+        wy, wz, wm = self._wrist_wrench(
+            contact, (origin.x, origin.y, cos, sin), tool_velocity, (w3 - w_before) / self.physics.dt)
+        reported, saturated = self.sensor.read((cos * wy + sin * wz, -sin * wy + cos * wz, wm))
+        return PlantState(
+            t=self.t,
+            q=q,
+            qd=qd,
+            tau=self._tau,
+            tau_friction=self._friction_torques(qd),
+            ee=np.array([tcp[0], tcp[1], a3]),
+            contact_wrench=contact,
+            wrist_wrench_world=np.array([wy, wz, wm]),
+            wrench_sensor=reported,
+            sensor_saturated=saturated,
+            n_contacts=count,
+            max_penetration_m=depth,
+        )
+
+    def energy(self) -> float:
+        """Kinetic plus gravitational potential energy of the arm (J): a check on the integrator."""
+        g = self.arm.gravity_mps2
+        # not Body.kinetic_energy: Chipmunk's omits the factor 1/2
+        return sum(
+            0.5 * (b.mass * b.velocity.dot(b.velocity) + b.moment * b.angular_velocity**2)
+            + b.mass * g * b.local_to_world(b.center_of_gravity).y
+            for b in self.links
+        )

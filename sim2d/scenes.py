@@ -1,0 +1,150 @@
+"""Scenes as small frozen descriptions: the environment the tool meets, and its geometry as data.
+
+``PegScene``: a block with a horizontal bore along +Y (section 3.2). The bore's entry face is the
+plane Y = ``entry_y_m``; its axis is the line Z = ``axis_z_m``; its diameter is the peg's plus
+``clearance_mm`` (Table 2: 10, 1, 0.5, 0.01 mm); a 45-degree chamfer ``chamfer_mm`` wide opens the
+entry; the bore ends in a bottom ``depth_mm`` in.
+
+``PlateScene``: a vertical wall whose face is the plane Y = ``wall_y_m`` (section 3.3); the plate tool
+starts tilted by ``tilt_deg`` about X relative to the wall.
+
+Either environment is rigid (``stiffness_n_per_m`` None) or a block of ``mass_kg`` mounted on a
+spring of that stiffness and ``damping_ns_per_m`` in Y and Z (rotation locked), which makes contact
+forces physical rather than a function of the solver's time step. ``contact_mu`` is the Coulomb
+friction coefficient between tool and environment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+PAPER_CLEARANCES_MM = (10.0, 1.0, 0.5, 0.01)
+
+
+def _finite(owner: str, name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
+
+
+def _positive(owner: str, name: str, value: float) -> None:
+    _finite(owner, name, value)
+    if value <= 0:
+        raise ValueError(f"{owner}.{name} must be > 0, got {value!r}")
+
+
+def _check_mu(value: float) -> None:
+    _finite("scene", "contact_mu", value)
+    if value < 0:
+        raise ValueError(f"scene.contact_mu must be >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Mount:
+    """How the environment is held: rigid, or a block on a spring (Y and Z) of given stiffness."""
+
+    stiffness_n_per_m: float | None = None
+    damping_ns_per_m: float = 50.0
+    mass_kg: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.stiffness_n_per_m is not None:
+            _positive("mount", "stiffness_n_per_m", self.stiffness_n_per_m)
+        _finite("mount", "damping_ns_per_m", self.damping_ns_per_m)
+        if self.damping_ns_per_m < 0:
+            raise ValueError(f"mount.damping_ns_per_m must be >= 0, got {self.damping_ns_per_m!r}")
+        _positive("mount", "mass_kg", self.mass_kg)
+
+    @property
+    def rigid(self) -> bool:
+        return self.stiffness_n_per_m is None
+
+
+@dataclass(frozen=True)
+class PegScene:
+    clearance_mm: float = 0.5
+    peg_diameter_mm: float = 30.0
+    entry_y_m: float = 0.55
+    axis_z_m: float = 0.30
+    depth_mm: float = 40.0
+    chamfer_mm: float = 2.0
+    wall_thickness_mm: float = 30.0
+    contact_mu: float = 0.2
+    mount: Mount = Mount()
+
+    kind = "peg"
+
+    def __post_init__(self) -> None:
+        _positive("scene", "clearance_mm", self.clearance_mm)
+        _positive("scene", "peg_diameter_mm", self.peg_diameter_mm)
+        _finite("scene", "entry_y_m", self.entry_y_m)
+        _finite("scene", "axis_z_m", self.axis_z_m)
+        _positive("scene", "depth_mm", self.depth_mm)
+        _positive("scene", "wall_thickness_mm", self.wall_thickness_mm)
+        _check_mu(self.contact_mu)
+        _finite("scene", "chamfer_mm", self.chamfer_mm)
+        if not 0 <= self.chamfer_mm < self.wall_thickness_mm:
+            raise ValueError(
+                f"scene.chamfer_mm must be in [0, wall_thickness_mm), got {self.chamfer_mm!r}"
+            )
+
+    @property
+    def bore_diameter_mm(self) -> float:
+        return self.peg_diameter_mm + self.clearance_mm
+
+    @property
+    def bore_radius_m(self) -> float:
+        return self.bore_diameter_mm / 2000
+
+    @property
+    def bottom_y_m(self) -> float:
+        return self.entry_y_m + self.depth_mm / 1000
+
+    def polygons(self) -> dict[str, list[tuple[float, float]]]:
+        """World-frame convex polygons (Y, Z) of the block: upper and lower walls with their
+        chamfers, and the bottom. Listed counter-clockwise."""
+        y0, z0, r = self.entry_y_m, self.axis_z_m, self.bore_radius_m
+        ch, t, y1 = self.chamfer_mm / 1000, self.wall_thickness_mm / 1000, self.bottom_y_m
+        upper = [(y0 + ch, z0 + r), (y1, z0 + r), (y1, z0 + r + t), (y0, z0 + r + t), (y0, z0 + r + ch)]
+        lower = [(y0, z0 - r - t), (y1, z0 - r - t), (y1, z0 - r), (y0 + ch, z0 - r), (y0, z0 - r - ch)]
+        bottom = [(y1, z0 - r - t), (y1 + t, z0 - r - t), (y1 + t, z0 + r + t), (y1, z0 + r + t)]
+        return {"upper_wall": upper, "lower_wall": lower, "bottom": bottom}
+
+
+@dataclass(frozen=True)
+class PlateScene:
+    tilt_deg: float = 3.0
+    wall_y_m: float = 0.65
+    wall_height_m: float = 0.40
+    wall_thickness_m: float = 0.05
+    wall_center_z_m: float = 0.30
+    contact_mu: float = 0.3
+    mount: Mount = Mount()
+
+    kind = "plate"
+
+    def __post_init__(self) -> None:
+        _finite("scene", "tilt_deg", self.tilt_deg)
+        if abs(self.tilt_deg) >= 45:
+            raise ValueError(f"scene.tilt_deg must be within (-45, 45), got {self.tilt_deg!r}")
+        _finite("scene", "wall_y_m", self.wall_y_m)
+        _finite("scene", "wall_center_z_m", self.wall_center_z_m)
+        _positive("scene", "wall_height_m", self.wall_height_m)
+        _positive("scene", "wall_thickness_m", self.wall_thickness_m)
+        _check_mu(self.contact_mu)
+
+    def polygons(self) -> dict[str, list[tuple[float, float]]]:
+        y0, zc, h, t = self.wall_y_m, self.wall_center_z_m, self.wall_height_m / 2, self.wall_thickness_m
+        return {"wall": [(y0, zc - h), (y0 + t, zc - h), (y0 + t, zc + h), (y0, zc + h)]}
+
+
+Scene = PegScene | PlateScene
+
+
+def check_tool_fits(scene: Scene, tool_width_m: float) -> None:
+    """A bore narrower than the peg is an impossible scene, whatever the numbers say apart."""
+    if isinstance(scene, PegScene) and abs(tool_width_m * 1000 - scene.peg_diameter_mm) > 1e-9:
+        raise ValueError(
+            f"scene.peg_diameter_mm must equal the tool's width ({tool_width_m * 1000:g} mm), "
+            f"got {scene.peg_diameter_mm!r}"
+        )
