@@ -265,10 +265,29 @@ class Plant:
         p = body.local_to_world(self._tcp_local)
         return np.array([p.x, p.y, body.angle])
 
+    def initial_state(self) -> PlantState:
+        """The state at t = 0, before any torque: the arm held at rest (by its brakes), so the wrist
+        feels the tool's weight, plus the sensor's bias and noise."""
+        q, qd = self.joint_state()
+        link3 = self.links[2]
+        weight = self.arm.tool.mass_kg * self.arm.gravity_mps2
+        theta = link3.angle
+        c, s = math.cos(theta), math.sin(theta)
+        wrist = (0.0, -weight, -weight * self.arm.tool.com_m * c)
+        reported, saturated = self.sensor.read((c * wrist[0] + s * wrist[1], -s * wrist[0] + c * wrist[1], wrist[2]))
+        return PlantState(
+            t=self.t, q=q, qd=qd, tau=self._tau, tau_friction=np.zeros(N_JOINTS), ee=self.tcp_pose(),
+            contact_wrench=np.zeros(3), wrist_wrench_world=np.array(wrist), wrench_sensor=reported,
+            sensor_saturated=saturated, n_contacts=0, max_penetration_m=0.0,
+        )
+
     # --- stepping ----------------------------------------------------------------------------
 
-    def step(self, tau: np.ndarray) -> PlantState:
-        """Apply joint torques ``tau`` (N m, clipped to the actuator limits) for one tick."""
+    def step(self, tau: np.ndarray, external_wrench: np.ndarray | None = None) -> PlantState:
+        """Apply joint torques ``tau`` (N m, clipped to the actuator limits) for one tick, and
+        optionally an ``external_wrench`` (fy, fz, mx; world frame, at the TCP) on the tool, as a
+        hand or a disturbance would push it. It counts as part of the environment's wrench on the
+        tool (``contact_wrench``) and the sensor feels it."""
         tau_max = self.arm.tau_max_nm
         tau = [min(max(float(tau[i]), -tau_max[i]), tau_max[i]) for i in range(N_JOINTS)]
         if not all(math.isfinite(v) for v in tau):
@@ -284,14 +303,17 @@ class Plant:
         h, raw_space, buf = self._h, self.space._space, self._arbiter_buf
         step, each_arbiter, iterator, data = lib.cpSpaceStep, lib.cpSpaceEachCachedArbiter, self._batch_iterator, self._batch_data
         buf.clear()
-        for _ in range(self.physics.substeps - 1):
+        push = None if external_wrench is None else tuple(float(v) for v in external_wrench)
+        for k in range(self.physics.substeps):
+            if push is not None:  # body forces reset after every step
+                link3.apply_force_at_world_point(push[:2], link3.local_to_world(self._tcp_local))
+                link3.torque += push[2]
+            if k == self.physics.substeps - 1:
+                rows_before_last = len(buf.int_buf()) // (3 * _WORD)
             step(raw_space, h)
             each_arbiter(raw_space, iterator, data)
-        rows_before_last = len(buf.int_buf()) // (3 * _WORD)
-        step(raw_space, h)
-        each_arbiter(raw_space, iterator, data)
         self.t += self.physics.dt
-        return self._observe(tool_velocity_before, w_before, rows_before_last)
+        return self._observe(tool_velocity_before, w_before, rows_before_last, push)
 
     def _tool_com_velocity(self) -> tuple[float, float]:
         v = self.links[2].velocity_at_local_point(self._tool_com_local)
@@ -396,7 +418,7 @@ class Plant:
         return tau_f
 
     def _observe(self, tool_velocity_before: tuple[float, float], w_before: float,
-                 rows_before_last: int) -> PlantState:
+                 rows_before_last: int, push: tuple[float, float, float] | None) -> PlantState:
         l1, l2, l3 = self.links
         a1, a2, a3 = l1.angle, l2.angle, l3.angle
         w1, w2, w3 = l1.angular_velocity, l2.angular_velocity, l3.angular_velocity
@@ -408,6 +430,8 @@ class Plant:
         reach = self._tcp_local[0]
         tcp = (origin.x + reach * cos, origin.y + reach * sin)
         contact, count, depth = self._contacts(rows_before_last, tcp)
+        if push is not None:
+            contact = contact + push
         tool_velocity = (tool_velocity_before, self._tool_com_velocity())
         wy, wz, wm = self._wrist_wrench(
             contact, (origin.x, origin.y, cos, sin), tool_velocity, (w3 - w_before) / self.physics.dt)

@@ -1,0 +1,148 @@
+"""The controller interface and the tick pipeline every law shares.
+
+A controller is built from the believed arm model, its gains, the task's axes and the control
+period; all of that is fixed. Each tick is a pure function
+
+    (state, Sensed, Reference) -> (Command, new state)
+
+where ``state`` is a small frozen ``ControllerState``: the filtered force, the reference X_r and its
+rate (laws that integrate one), the selection switch's progress and the last torque. Nothing is
+stored on the controller between ticks, so a trial can be replayed, checkpointed or run on another
+machine from its state alone.
+
+The pipeline: reject non-finite inputs and clip wrench readings to the sensor's range (flagged),
+convert the reading to F_e, low-pass it, evaluate the law, saturate the torques at the actuators'
+limits (flagged). A law only implements ``law(...)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import ArmModel, Dynamics, dynamics
+from .signals import Command, ForceFilter, Reference, Sensed, contact_wrench_from_sensor
+
+AXES = ("y", "z", "theta")
+
+
+@dataclass(frozen=True)
+class Task:
+    """The task's directions, in world axes (y, z, theta).
+
+    ``force_axes``: the directions that are force-controlled once in contact (S = 0 there); the
+    others stay position-controlled. Stiffness and impedance laws are compliant along them.
+    ``approach_axis``: the direction (towards +) the tool moves in to make contact;
+    ``switch_start_m``: where along it the hybrid laws begin switching S (the nominal contact
+    location less a margin, which a real cell knows from its fixture; None: on contact only).
+    ``sensor_range``: the wrist sensor's range per axis (N, N, N m), or None.
+    """
+
+    force_axes: tuple[bool, bool, bool]
+    approach_axis: int = 0
+    switch_start_m: float | None = None
+    sensor_range: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.force_axes) != 3 or not any(self.force_axes) or all(self.force_axes):
+            raise ValueError(f"task.force_axes must mark 1 or 2 of (y, z, theta), got {self.force_axes!r}")
+        if self.approach_axis not in (0, 1, 2):
+            raise ValueError(f"task.approach_axis must be 0, 1 or 2, got {self.approach_axis!r}")
+
+    @property
+    def contact_selection(self) -> np.ndarray:
+        """S once in contact: 1 = position-controlled, 0 = force-controlled."""
+        return np.array([0.0 if f else 1.0 for f in self.force_axes])
+
+
+PEG_TASK = Task(force_axes=(False, True, False))  # section 3.2: Y position, Z force
+PLATE_TASK = Task(force_axes=(True, False, True))  # section 3.3: Z position, Y and theta force
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    f_filtered: np.ndarray | None = None
+    x_r: np.ndarray | None = None
+    xd_r: np.ndarray | None = None
+    switch_level: int = 0  # 0 = all position; gains.switch_steps = fully switched
+    switch_origin: tuple[float, float] | None = None  # (t, TCP along the approach axis) at its start
+    tau: np.ndarray | None = None
+
+
+def solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x with a x = b for a 3x3 ``a`` (Cramer's rule on floats: ~4x faster than numpy's LAPACK
+    call at this size). Raises ZeroDivisionError at a singular ``a``."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+    b0, b1, b2 = b.tolist()
+    c0 = a11 * a22 - a12 * a21
+    c1 = a12 * a20 - a10 * a22
+    c2 = a10 * a21 - a11 * a20
+    det = a00 * c0 + a01 * c1 + a02 * c2
+    if abs(det) < 1e-12:
+        raise ZeroDivisionError("singular Jacobian")
+    x0 = (b0 * c0 + a01 * (a12 * b2 - b1 * a22) + a02 * (b1 * a21 - a11 * b2)) / det
+    x1 = (a00 * (b1 * a22 - a12 * b2) + b0 * c1 + a02 * (a10 * b2 - b1 * a20)) / det
+    x2 = (a00 * (a11 * b2 - b1 * a21) + a01 * (b1 * a20 - a10 * b2) + b0 * c2) / det
+    return np.array([x0, x1, x2])
+
+
+def computed_torque(d: Dynamics, a: np.ndarray, f_e: np.ndarray) -> np.ndarray:
+    """tau = M J^-1 (a - Jdot qd) + V qd + G + J^T F_e: the form shared by eqs. 10, 12 and 13,
+    which makes the TCP accelerate by ``a`` whatever the contact wrench F_e (if the model is right)."""
+    return d.M @ solve3(d.J, a - d.jdot_qd) + d.h + d.G + d.J.T @ f_e
+
+
+class Controller:
+    """Base of every law. Subclasses set ``id`` and implement ``law``."""
+
+    id = ""
+
+    def __init__(self, model: ArmModel, gains, task: Task, dt: float) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"controller dt must be > 0, got {dt!r}")
+        self.model, self.gains, self.task, self.dt = model, gains, task, dt
+        self.force_filter = ForceFilter(gains.force_cutoff_hz, dt)
+        self._tau_max = np.asarray(model.tau_max_nm)
+        self._range = None if task.sensor_range is None else np.asarray(task.sensor_range, dtype=float)
+
+    def initial_state(self) -> ControllerState:
+        return ControllerState()
+
+    def law(self, state: ControllerState, t: float, d: Dynamics, q: np.ndarray, qd: np.ndarray,
+            ref: Reference, f_e: np.ndarray, f_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, ControllerState]:
+        """(tau before saturation, X_r, selection diagonal, state) for one tick."""
+        raise NotImplementedError
+
+    def step(self, state: ControllerState, sensed: Sensed, ref: Reference) -> tuple[Command, ControllerState]:
+        q, qd, wrench = sensed.q, sensed.qd, sensed.wrench_sensor
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            return self._hold(state, ref, "non-finite joint state"), state
+        d = dynamics(self.model, q, qd)
+        fault = ""
+        if not np.all(np.isfinite(wrench)):
+            fault = "non-finite wrench reading"  # hold the last filtered value
+            raw = state.f_filtered if state.f_filtered is not None else np.zeros(3)
+        else:
+            if self._range is not None and np.any(np.abs(wrench) > self._range):
+                fault = "wrench reading beyond the sensor range"
+                wrench = np.clip(wrench, -self._range, self._range)
+            raw = contact_wrench_from_sensor(self.model, d.x, wrench)
+        f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
+        try:
+            tau, x_r, selection, state = self.law(state, sensed.t, d, q, qd, ref, f_e, f_rate)
+        except ZeroDivisionError:
+            return self._hold(state, ref, "singular Jacobian"), state
+        clipped = np.clip(tau, -self._tau_max, self._tau_max)
+        if not np.all(np.isfinite(clipped)):
+            return self._hold(state, ref, "non-finite torque from the law"), state
+        state = ControllerState(f_e, state.x_r, state.xd_r, state.switch_level, state.switch_origin, clipped)
+        saturated = bool(np.any(clipped != tau))
+        return Command(clipped, x_r, selection, f_e, saturated, fault), state
+
+    def _hold(self, state: ControllerState, ref: Reference, fault: str) -> Command:
+        """Inputs the law cannot use: repeat the last torque (zero if none), bounded, and say why."""
+        tau = np.zeros(3) if state.tau is None else state.tau
+        f_e = np.zeros(3) if state.f_filtered is None else state.f_filtered
+        return Command(tau, ref.x, np.ones(3), f_e, False, fault)

@@ -1,0 +1,129 @@
+"""Default gains of every law, in one place, and their overriding from a trial spec.
+
+Per-axis task gains are given twice, for a stiff (position-controlled) axis and a compliant one;
+the task's ``force_axes`` choose which applies where ("Kpx reduced in respect of Z", section 3.2.1).
+Damping is critical (zeta = 1) where a law has a mass: B = 2 sqrt(K M). Joint-space damping uses the
+diagonal of M(q) at the peg task's pose, (1.99, 0.72, 0.017) kg m^2. Cartesian position loops
+(the inner loop of eq. 12, eq. 14) have per-axis bandwidths of 20, 20 and 40 Hz: an acceleration
+loop leaves a stiction dead band of about tau_c / (I omega^2) per joint, and the wrist's 0.5 N m of
+Coulomb friction on its 0.017 kg m^2 needs 40 Hz to stay below 1 mrad (measured with friction on
+along a 0.18 m free-space path: 0.5 mm RMS at these gains, 1.4 mm at 12/12/25 Hz). The fastest
+loop is at omega dt = 0.25 at the 1 kHz control rate.
+
+``with_overrides(gains, {"name": value})`` refuses unknown names and ill-typed values, so a
+misspelt gain in a spec is an error, not a silently ignored default.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+Triple = tuple[float, float, float]
+
+POSITION_LOOP_HZ = (20.0, 20.0, 40.0)
+
+
+def loop_gains(hz: Triple) -> tuple[Triple, Triple]:
+    """(Kp, Kd) of a critically damped second-order error e'' + Kd e' + Kp e = 0 per axis."""
+    omega = [2 * math.pi * f for f in hz]
+    return tuple(w * w for w in omega), tuple(2 * w for w in omega)  # type: ignore[return-value]
+
+
+_KP, _KD = loop_gains(POSITION_LOOP_HZ)
+
+
+def critical(stiffness: Triple, mass: Triple) -> Triple:
+    return tuple(2.0 * math.sqrt(k * m) for k, m in zip(stiffness, mass))  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class CommonGains:
+    force_cutoff_hz: float = 30.0  # low-pass on F_e; its rate is differenced from the filtered signal
+
+
+@dataclass(frozen=True)
+class JointPDGains(CommonGains):
+    """eq. 6: Kp (N m/rad), Kv (N m s/rad), critically damped on diag M at the peg pose."""
+
+    kp: Triple = (6000.0, 3000.0, 400.0)
+    kv: Triple = (219.0, 93.0, 5.2)
+
+
+@dataclass(frozen=True)
+class ImplicitGains(CommonGains):
+    """eq. 7: task stiffness Kpx (N/m, N/m, N m/rad) stiff / reduced, joint damping Kv."""
+
+    kpx_stiff: Triple = (6000.0, 6000.0, 300.0)
+    kpx_compliant: Triple = (600.0, 600.0, 3.0)
+    kv: Triple = (120.0, 50.0, 2.0)
+
+
+@dataclass(frozen=True)
+class ImpedanceGains(CommonGains):
+    """eqs. 8, 10, 11: target inertia Md (kg, kg, kg m^2), stiffness Kd stiff / reduced; Bd critical.
+    ``inner_kp``, ``inner_kd`` (1/s^2, 1/s per axis): the inner position loop of eq. 12."""
+
+    md: Triple = (2.0, 2.0, 0.02)
+    kd_stiff: Triple = (6000.0, 6000.0, 300.0)
+    kd_compliant: Triple = (600.0, 600.0, 3.0)
+    inner_kp: Triple = _KP
+    inner_kd: Triple = _KD
+
+
+@dataclass(frozen=True)
+class HybridGains(CommonGains):
+    """eqs. 13-15. Position subspace (eq. 14): Kpp, Kdp (1/s^2, 1/s per axis). Force subspace (eq. 15):
+    Kpf, Kdf (1/s^2, 1/s) on the force error, scaled into an acceleration by the assumed contact
+    compliance ``force_compliance`` (m/N, rad/(N m)): a_N = C (F_d'' + Kpf (F_d - F) + Kdf (F_d' - F'))
+    - Kvf X'. The last term (``kvf``, 1/s) is active damping in the force subspace, which eq. 15 leaves
+    to the contact: without it a tool that bounces off the surface floats free (it vanishes at rest,
+    so the equilibrium F = F_d is unchanged).
+    The switch (see ``hybrid.py``): ``switch_steps`` levels, one per ``switch_step_m`` of TCP travel
+    along the approach axis or per ``switch_step_s``, whichever comes first, from the task's
+    switch start or from F_e first exceeding ``contact_threshold_n``."""
+
+    kpp: Triple = _KP
+    kdp: Triple = _KD
+    kpf: float = 1500.0
+    kdf: float = 4.0
+    kvf: float = 10.0
+    force_compliance: Triple = (1e-4, 1e-4, 0.01)
+    switch_steps: int = 5
+    switch_step_m: float = 1e-3
+    switch_step_s: float = 0.1
+    contact_threshold_n: float = 2.0
+
+
+@dataclass(frozen=True)
+class HybridImpedanceGains(HybridGains):
+    """sec. 2.4: force directions by impedance with an inner loop, driven by F_e - F_d with no
+    stiffness (Kd = 0), so the force settles at F_d without using a force derivative; ``md_force``
+    (kg, kg, kg m^2) and ``bd_force`` (N s/m, N s/m, N m s/rad) set how fast."""
+
+    md_force: Triple = (5.0, 5.0, 0.05)
+    bd_force: Triple = (2000.0, 2000.0, 20.0)
+
+
+def with_overrides(gains, overrides: dict):
+    """A copy of ``gains`` with ``overrides`` applied; unknown or ill-typed names raise ValueError."""
+    known = {f.name: f for f in fields(gains)}
+    checked = {}
+    for name, value in overrides.items():
+        if name not in known:
+            raise ValueError(f"gains.{name} is not a gain of this controller; known: {', '.join(sorted(known))}")
+        default = getattr(gains, name)
+        if isinstance(default, tuple):
+            if not (isinstance(value, (list, tuple)) and len(value) == len(default)):
+                raise ValueError(f"gains.{name} must be {len(default)} numbers, got {value!r}")
+            value = tuple(float(v) for v in value)
+            bad = [v for v in value if not (math.isfinite(v) and v >= 0)]
+        else:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"gains.{name} must be a number, got {value!r}")
+            value = type(default)(value)
+            bad = [] if math.isfinite(value) and value >= 0 else [value]
+        if bad:
+            raise ValueError(f"gains.{name} must be finite and >= 0, got {value!r}")
+        checked[name] = value
+    return replace(gains, **checked)

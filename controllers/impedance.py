@@ -1,0 +1,69 @@
+"""Impedance control (section 2.3): the model-based law of eq. 10 and the position-based form of
+eqs. 11-12, which integrates the target impedance into a new reference X_r and tracks it with an
+inner position loop so that joint friction is fought by feedback instead of by the model."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Controller, ControllerState, computed_torque
+from .gains import ImpedanceGains, critical
+from .model import Dynamics
+from .signals import Reference
+
+
+def target_acceleration(ref: Reference, x, xd, f_e, md, bd, kd) -> np.ndarray:
+    """The acceleration that realises eq. 8, Md (Xd'' - X'') + Bd (Xd' - X') + Kd (Xd - X) = F_e,
+    solved for X'' (per axis: the impedance matrices are diagonal)."""
+    return ref.xdd + (bd * (ref.xd - xd) + kd * (ref.x - x) - f_e) / md
+
+
+class _ImpedanceLaw(Controller):
+    def __init__(self, model, gains: ImpedanceGains, task, dt) -> None:
+        super().__init__(model, gains, task, dt)
+        self._md = np.asarray(gains.md)
+        self._kd = np.array([c if f else s for s, c, f in zip(gains.kd_stiff, gains.kd_compliant, task.force_axes)])
+        self._bd = np.asarray(critical(tuple(self._kd), gains.md))
+        self._inner_kp, self._inner_kd = np.asarray(gains.inner_kp), np.asarray(gains.inner_kd)
+
+
+class Impedance(_ImpedanceLaw):
+    """eq. 10, model-based impedance control:
+
+        tau = M J^-1 [Xd'' + Md^-1 (Bd (Xd' - X') + Kd (Xd - X) - F_e) - J' theta'] + V + G + J^T F_e
+
+    Eq. 10 as printed omits ``- F_e`` inside the bracket; without it F_e cancels out and eq. 8 is
+    not realised (the law becomes computed-torque position control), so the term is restored here
+    as the derivation from eqs. 1, 8 and 9 gives it. Inputs: q, q' (rad, rad/s), F_e (filtered, N,
+    N m), X_d and rates. Output: torques (N m). Joint friction is not in the model, so it acts as an
+    unmodelled force: the realised stiffness is off by it (the paper's reason for eqs. 11-12)."""
+
+    id = "impedance"
+
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+        x_rate = d.J @ qd
+        a = target_acceleration(ref, d.x, x_rate, f_e, self._md, self._bd, self._kd)
+        return computed_torque(d, a, f_e), ref.x, np.ones(3), state
+
+
+class ImpedanceInner(_ImpedanceLaw):
+    """eqs. 11-12, impedance through a new reference and an inner position loop:
+
+        eq. 11:  Md (Xd'' - Xr'') + Bd (Xd' - Xr') + Kd (Xd - Xr) = F_e      -> integrated for X_r
+        eq. 12:  tau = M J^-1 [Xr'' + Kp (Xr - X) + Kd_i (Xr' - X') - J' theta'] + V + G + J^T F_e
+
+    X_r is integrated with semi-implicit Euler at the control period. Eq. 12 as printed has no
+    Xr'' term; it is added as feed-forward (X_r'' is known exactly from eq. 11), which makes the
+    inner error obey e'' + Kd_i e' + Kp e = 0. Logged: X_r, the paper's "new reference trajectory"."""
+
+    id = "impedance_inner"
+
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+        x_r = ref.x if state.x_r is None else state.x_r
+        xd_r = ref.xd if state.xd_r is None else state.xd_r
+        xdd_r = target_acceleration(ref, x_r, xd_r, f_e, self._md, self._bd, self._kd)  # eq. 11
+        xd_r = xd_r + xdd_r * self.dt
+        x_r = x_r + xd_r * self.dt
+        a = xdd_r + self._inner_kp * (x_r - d.x) + self._inner_kd * (xd_r - d.J @ qd)
+        state = ControllerState(state.f_filtered, x_r, xd_r, state.switch_level, state.switch_origin, state.tau)
+        return computed_torque(d, a, f_e), x_r, np.ones(3), state

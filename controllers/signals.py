@@ -1,0 +1,103 @@
+"""What a controller sees and returns each tick, as plain data, and the force-signal handling that
+every law shares: the sensor-to-F_e conversion (the one place where that sign is decided) and the
+low-pass filter whose output the laws use, with the force derivative taken from it.
+
+Sign convention: eq. 1 writes F_e, the wrench the end-effector exerts **on the environment**, at the
+tool centre point (moment about the TCP), world frame (y, z, theta). The wrist sensor reports the
+wrench the tool exerts **on the flange**, in the sensor frame (the world frame rotated by theta),
+moment about the flange. ``contact_wrench_from_sensor`` turns one into the other.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import ArmModel
+
+
+@dataclass(frozen=True)
+class Sensed:
+    """One tick's measurements: joint angles (rad), rates (rad/s), the wrist sensor's reading in
+    the sensor frame (N, N, N m). ``t`` is the time (s)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    wrench_sensor: np.ndarray
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The desired trajectory sample X_d, Xd_dot, Xd_ddot (m, rad and their rates) and the desired
+    wrench on the environment F_d with its two derivatives (N, N m, per s, per s^2), world frame."""
+
+    x: np.ndarray
+    xd: np.ndarray
+    xdd: np.ndarray
+    f: np.ndarray
+    fd: np.ndarray
+    fdd: np.ndarray
+
+    @staticmethod
+    def still(x: np.ndarray, f: np.ndarray | None = None) -> "Reference":
+        zero = np.zeros(3)
+        return Reference(np.asarray(x, float), zero, zero, zero if f is None else np.asarray(f, float), zero, zero)
+
+
+@dataclass(frozen=True)
+class Command:
+    """A controller's output: joint torques (N m, after saturation) and what it wants logged:
+    ``x_reference`` the reference actually tracked (X_r, or X_d for laws without one),
+    ``selection`` the diagonal of S over (y, z, theta), ``f_e`` the filtered F_e it used,
+    ``saturated`` whether any torque was clipped, ``fault`` why inputs were rejected ('' if none)."""
+
+    tau: np.ndarray
+    x_reference: np.ndarray
+    selection: np.ndarray
+    f_e: np.ndarray
+    saturated: bool
+    fault: str
+
+
+def contact_wrench_from_sensor(model: ArmModel, x: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
+    """F_e (eq. 1): the wrench the TCP exerts on the environment, world frame, moment about the TCP.
+
+    At rest the tool's balance gives: reading (rotated to the world) = F_contact + m_t g, where
+    F_contact = -F_e is the environment's push on the tool; moments about the flange add the weight's
+    moment at the tool's centre of mass and F_contact's at the TCP. The tool's own inertia is
+    neglected (it is small and would need accelerations the controller does not measure).
+    """
+    theta = x[2]
+    c, s = math.cos(theta), math.sin(theta)
+    fy_s, fz_s, m_s = wrench_sensor
+    fy, fz = c * fy_s - s * fz_s, s * fy_s + c * fz_s  # sensor -> world
+    weight = model.tool_mass_kg * model.gravity_mps2
+    contact_y, contact_z = fy, fz + weight
+    # moments about the flange: m_s = M_contact@flange + (com - flange) x (0, -weight)
+    m_contact_flange = m_s + model.tool_com_m * c * weight
+    # M_contact@tcp = M_contact@flange - (tcp - flange) x F_contact
+    lever = model.tool_length_m
+    m_contact_tcp = m_contact_flange - lever * (c * contact_z - s * contact_y)
+    return np.array([-contact_y, -contact_z, -m_contact_tcp])
+
+
+class ForceFilter:
+    """First-order low-pass of F_e with cut-off ``cutoff_hz`` at tick ``dt``, and the force rate
+    taken as the backward difference of the filtered signal (what eq. 15's F-dot has to be built
+    from on a real sensor; its noise is therefore visible in the logs, not hidden)."""
+
+    def __init__(self, cutoff_hz: float, dt: float) -> None:
+        if not (math.isfinite(cutoff_hz) and cutoff_hz > 0):
+            raise ValueError(f"gains.force_cutoff_hz must be > 0, got {cutoff_hz!r}")
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
+        self.dt = dt
+
+    def update(self, previous: np.ndarray | None, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(filtered, rate) from the previous filtered value (None on the first tick)."""
+        if previous is None:
+            return raw.copy(), np.zeros(3)
+        filtered = previous + self.alpha * (raw - previous)
+        return filtered, (filtered - previous) / self.dt

@@ -1,0 +1,287 @@
+"""Every control law against the behaviour it exists for, in closed loop on the sim2d plant."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import controllers as C
+from closed_loop import (
+    FRICTIONLESS, OUT_OF_REACH, WITH_FRICTION, build, model_of, plate_against_wall, record, segment,
+)
+from controllers.gains import ImplicitGains, ImpedanceGains
+from controllers.model import dynamics, ik
+from sim2d import Mount, SensorParams
+from trials.loop import run_loop
+
+FREE_PATH = ((0.45, 0.30, 0.0), (0.60, 0.40, 0.1), 1.5)  # 0.18 m and 0.1 rad in 1.5 s
+SPRING_WALL = Mount(stiffness_n_per_m=2e4)
+
+
+def rms(values) -> float:
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def test_joint_pd_tracks_a_free_space_path_with_friction_on():
+    x0, x1, duration = FREE_PATH
+    plant, ctl = build("joint_pd", WITH_FRICTION, OUT_OF_REACH, x0, C.PEG_TASK)
+    rows = record(plant, ctl, segment(x0, x1, duration), 2.0)
+    error = rms([np.linalg.norm(o.ee[:2] - r.x[:2]) for r, c, o in rows])
+    print(f"joint_pd RMS tracking error {error * 1e3:.3f} mm")
+    assert error < 1e-3
+
+
+def test_impedance_inner_loop_tracks_its_reference_with_friction_on():
+    """The inner position loop of eq. 12 follows X_r (which itself follows X_d in free space)."""
+    x0, x1, duration = FREE_PATH
+    plant, ctl = build("impedance_inner", WITH_FRICTION, OUT_OF_REACH, x0, C.PEG_TASK)
+    rows = record(plant, ctl, segment(x0, x1, duration), 2.0)
+    inner = rms([np.linalg.norm(o.ee[:2] - c.x_reference[:2]) for r, c, o in rows])
+    outer = rms([np.linalg.norm(c.x_reference[:2] - r.x[:2]) for r, c, o in rows])
+    print(f"inner loop RMS |X - X_r| {inner * 1e3:.3f} mm, |X_r - X_d| {outer * 1e3:.3f} mm")
+    assert inner < 1e-3
+    assert outer < 1e-3
+
+
+def realised_wall_stiffness(controller_id: str, arm, depth_m: float = 0.02) -> float:
+    """The plate driven 20 mm 'into' a wall on a 2e4 N/m spring: steady F_e over the steady
+    deviation X_d - X along Y, from the plant's true contact force (the last 0.5 s of 3 s)."""
+    arm, scene = plate_against_wall(arm, SPRING_WALL)
+    x0 = (scene.wall_y_m - 0.005, scene.wall_center_z_m, 0.0)
+    x1 = (scene.wall_y_m + depth_m, scene.wall_center_z_m, 0.0)
+    plant, ctl = build(controller_id, arm, scene, x0, C.PLATE_TASK)
+    rows = record(plant, ctl, segment(x0, x1, 1.0), 3.0)[-500:]
+    force = np.mean([-o.contact_wrench[0] for r, c, o in rows])
+    deviation = np.mean([r.x[0] - o.ee[0] for r, c, o in rows])
+    return force / deviation
+
+
+def test_impedance_inner_realises_the_commanded_stiffness_with_friction_on():
+    commanded = ImpedanceGains().kd_compliant[0]
+    measured = realised_wall_stiffness("impedance_inner", WITH_FRICTION)
+    print(f"impedance_inner: measured {measured:.1f} N/m, commanded {commanded:.1f} N/m")
+    assert measured == pytest.approx(commanded, rel=0.05)
+
+
+def test_friction_spoils_model_based_impedance_and_the_inner_loop_nullifies_it():
+    """The paper's reason for eqs. 11-12 (section 2.3): with joint friction, the model-based law
+    misses the target stiffness by far more than the inner-loop law does."""
+    commanded = ImpedanceGains().kd_compliant[0]
+    errors = {cid: abs(realised_wall_stiffness(cid, WITH_FRICTION) / commanded - 1)
+              for cid in ("impedance", "impedance_inner")}
+    print(f"stiffness error with friction: impedance {errors['impedance']:.1%}, "
+          f"impedance_inner {errors['impedance_inner']:.1%}")
+    assert errors["impedance"] > 0.10
+    assert errors["impedance"] > 3 * errors["impedance_inner"]
+
+
+@pytest.mark.parametrize("axis, push", [(0, 10.0), (1, 10.0), (2, 0.5)])
+def test_implicit_realises_kpx_along_each_axis(axis, push):
+    """Salisbury's law at steady state under a known push at the TCP: X - X_d = F / Kpx on every
+    axis (Z reduced for the peg task). Friction off: stiction would hold part of the push (that is
+    the law's known weakness, shown by the wall test below, not a property of Kpx)."""
+    gains = ImplicitGains()
+    kpx = [c if f else s for s, c, f in zip(gains.kpx_stiff, gains.kpx_compliant, C.PEG_TASK.force_axes)]
+    x0 = np.array([0.50, 0.30, 0.0])
+    plant, ctl = build("implicit", FRICTIONLESS, OUT_OF_REACH, x0, C.PEG_TASK)
+    wrench = np.zeros(3)
+    wrench[axis] = push
+    state, observation = ctl.initial_state(), plant.initial_state()
+    for _ in range(2500):
+        sensed = C.Sensed(observation.t, observation.q, observation.qd, observation.wrench_sensor)
+        command, state = ctl.step(state, sensed, C.Reference.still(x0))
+        observation = plant.step(command.tau, external_wrench=wrench)
+    realised = push / (observation.ee[axis] - x0[axis])
+    print(f"implicit axis {axis}: realised {realised:.1f}, commanded {kpx[axis]:.1f}")
+    assert realised == pytest.approx(kpx[axis], rel=0.10)
+
+
+def press_and_slide(controller_id, arm, mount, f_d=10.0, margin_m=0.005):
+    """The plate approaches a wall (X_d ends on its face), the hybrid switch starting ``margin_m``
+    before it; Y and theta are force-controlled to F_d = (f_d, -, 0) and Z then slides 30 mm."""
+    arm, scene = plate_against_wall(arm, mount)
+    y0, z0 = scene.wall_y_m - 0.02, scene.wall_center_z_m
+    task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - margin_m)
+    approach = segment((y0, z0, 0.0), (scene.wall_y_m, z0, 0.0), 1.5, f_d=(f_d, 0.0, 0.0))
+    slide = segment((0.0, 0.0, 0.0), (0.0, 0.03, 0.0), 1.0, start_s=2.5)
+
+    def reference(t):
+        a, b = approach(t), slide(t)
+        return C.Reference(a.x + b.x, a.xd + b.xd, a.xdd + b.xdd, a.f, a.fd, a.fdd)
+
+    plant, ctl = build(controller_id, arm, scene, (y0, z0, 0.0), task)
+    return record(plant, ctl, reference, 4.0)
+
+
+def steady_force_and_tracking(rows) -> tuple[float, float]:
+    force = np.mean([-o.contact_wrench[0] for r, c, o in rows[-500:]])
+    z_error = rms([r.x[1] - o.ee[1] for r, c, o in rows[2500:]])
+    return force, z_error
+
+
+@pytest.mark.parametrize("controller_id", ["hybrid_pf", "hybrid_impedance"])
+@pytest.mark.parametrize("mount", [Mount(), SPRING_WALL], ids=["rigid", "spring"])
+def test_hybrid_laws_hold_the_commanded_force_and_track_the_other_axis(controller_id, mount):
+    """Friction off (the law's own property; friction is the next test): steady force within 5 %
+    of F_d = 10 N, and Z keeps following its 30 mm slide within 1 mm RMS."""
+    force, z_error = steady_force_and_tracking(press_and_slide(controller_id, FRICTIONLESS, mount))
+    print(f"{controller_id}: steady force {force:.2f} N, Z tracking RMS {z_error * 1e3:.3f} mm")
+    assert force == pytest.approx(10.0, rel=0.05)
+    assert z_error < 1e-3
+
+
+def test_with_friction_only_hybrid_impedance_keeps_the_force():
+    """eq. 15 has no integral action, so joint stiction leaves hybrid_pf short of F_d; the
+    impedance loop of hybrid impedance control integrates the force error and reaches it."""
+    forces = {cid: steady_force_and_tracking(press_and_slide(cid, WITH_FRICTION, SPRING_WALL))[0]
+              for cid in ("hybrid_pf", "hybrid_impedance")}
+    print(f"with friction: hybrid_pf {forces['hybrid_pf']:.2f} N, hybrid_impedance {forces['hybrid_impedance']:.2f} N")
+    assert forces["hybrid_impedance"] == pytest.approx(10.0, rel=0.05)
+    assert abs(forces["hybrid_pf"] - 10.0) > 2 * abs(forces["hybrid_impedance"] - 10.0)
+
+
+def switch_transient(rows) -> float:
+    """Peak contact force from the start of the selection switch to 0.2 s after its end."""
+    s_force = np.array([c.selection[0] for r, c, o in rows])
+    t = np.array([o.t for r, c, o in rows])
+    start, end = t[np.argmax(s_force < 1.0)], t[np.argmax(s_force == s_force.min())]
+    return max(float(np.hypot(*o.contact_wrench[:2])) for r, c, o in rows if start <= o.t <= end + 0.2)
+
+
+@pytest.mark.parametrize("mount", [Mount(), SPRING_WALL], ids=["rigid", "spring"])
+def test_abrupt_selection_switch_hits_harder_than_the_interpolated_one(mount):
+    """Section 2.4: switched in one tick before contact, the force law (F = 0 < F_d) accelerates
+    the tool into the wall; switched in 5 steps, the position loop's share keeps it slow."""
+    peaks = {cid: switch_transient(press_and_slide(cid, WITH_FRICTION, mount))
+             for cid in ("hybrid_pf", "hybrid_pf_abrupt")}
+    print(f"switch transient: interpolated {peaks['hybrid_pf']:.1f} N, abrupt {peaks['hybrid_pf_abrupt']:.1f} N")
+    assert peaks["hybrid_pf_abrupt"] > 1.3 * peaks["hybrid_pf"]
+
+
+def test_the_force_derivative_makes_hybrid_pf_noisier_than_hybrid_impedance():
+    """Section 2.4: eq. 15 needs F', differenced from a noisy sensor; hybrid impedance does not.
+    In steady contact the torque jitter of hybrid_pf is larger, and it grows with the noise."""
+    def jitter(cid, noise):
+        arm, scene = plate_against_wall(FRICTIONLESS, SPRING_WALL)
+        x = np.array([scene.wall_y_m, scene.wall_center_z_m, 0.0])
+        task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - 0.005)
+        sensor = SensorParams(noise_std=(noise, noise, noise / 30))
+        plant, ctl = build(cid, arm, scene, x, task, sensor=sensor)
+        rows = record(plant, ctl, lambda t: C.Reference.still(x, f=(10.0, 0.0, 0.0)), 2.0)
+        tau = np.array([c.tau for r, c, o in rows[-1000:]])
+        return float(np.std(np.diff(tau[:, 0])))
+
+    quiet, noisy = jitter("hybrid_pf", 0.05), jitter("hybrid_pf", 0.5)
+    impedance = jitter("hybrid_impedance", 0.5)
+    print(f"torque jitter (joint 1, N m/tick): hybrid_pf {quiet:.4f} at 0.05 N noise, {noisy:.4f} at 0.5 N; "
+          f"hybrid_impedance {impedance:.4f} at 0.5 N")
+    assert noisy > 3 * quiet
+    assert noisy > 2 * impedance
+
+
+def test_contact_wrench_from_sensor_matches_the_plant_truth():
+    """The one sign conversion: the sensor's reading turned into F_e equals minus the true
+    environment wrench on the tool (the plate pressed flush on a rigid wall, noise off)."""
+    arm, scene = plate_against_wall(FRICTIONLESS)
+    model = model_of(arm)
+    plant, _ = build("joint_pd", arm, scene, (scene.wall_y_m - 0.0005, scene.wall_center_z_m, 0.0), C.PLATE_TASK,
+                     sensor=SensorParams(noise_std=(0.0, 0.0, 0.0), lowpass_hz=None))
+    push = np.array([15.0, 0.0, 0.0])
+    for _ in range(1500):
+        q, qd = plant.joint_state()
+        d = dynamics(model, q, qd)
+        observation = plant.step(d.G + d.J.T @ push - 2.0 * qd)
+    f_e = C.contact_wrench_from_sensor(model, observation.ee, observation.wrench_sensor)
+    np.testing.assert_allclose(f_e, -observation.contact_wrench, atol=0.05)
+    assert f_e[0] == pytest.approx(15.0, rel=0.01)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.6, -0.9])
+def test_contact_wrench_from_sensor_is_zero_for_a_tool_at_rest(theta):
+    arm = FRICTIONLESS
+    model = model_of(arm)
+    plant, _ = build("joint_pd", arm, OUT_OF_REACH, (0.45, 0.35, theta), C.PEG_TASK,
+                     sensor=SensorParams(noise_std=(0.0, 0.0, 0.0), lowpass_hz=None))
+    observation = plant.initial_state()
+    f_e = C.contact_wrench_from_sensor(model, observation.ee, observation.wrench_sensor)
+    np.testing.assert_allclose(f_e, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("controller_id", C.CONTROLLERS)
+@pytest.mark.parametrize("reading, fault", [
+    (np.array([np.nan, 0.0, 0.0]), "non-finite wrench"),
+    (np.array([1e6, -1e6, 1e3]), "beyond the sensor range"),
+])
+def test_bad_wrench_readings_give_bounded_flagged_torques(controller_id, reading, fault):
+    model = model_of(WITH_FRICTION)
+    task = C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=0.0, sensor_range=(100.0, 200.0, 7.0))
+    ctl = C.make_controller(controller_id, model, task, 1e-3)
+    x = np.array([0.5, 0.3, 0.0])
+    q = ik(model, x)
+    state = ctl.initial_state()
+    for reading_now in (np.zeros(3), reading, reading):
+        command, state = ctl.step(state, C.Sensed(0.0, q, np.zeros(3), reading_now), C.Reference.still(x))
+    assert fault in command.fault
+    assert np.all(np.isfinite(command.tau))
+    assert np.all(np.abs(command.tau) <= np.asarray(model.tau_max_nm))
+
+
+def test_non_finite_joint_state_holds_the_last_torque():
+    model = model_of(WITH_FRICTION)
+    ctl = C.make_controller("impedance_inner", model, C.PEG_TASK, 1e-3)
+    x = np.array([0.5, 0.3, 0.0])
+    q = ik(model, x)
+    first, state = ctl.step(ctl.initial_state(), C.Sensed(0.0, q, np.zeros(3), np.zeros(3)), C.Reference.still(x))
+    held, _ = ctl.step(state, C.Sensed(0.001, q * np.nan, np.zeros(3), np.zeros(3)), C.Reference.still(x))
+    assert held.fault == "non-finite joint state"
+    np.testing.assert_array_equal(held.tau, first.tau)
+
+
+def test_torques_saturate_at_the_actuator_limits_and_say_so():
+    model = model_of(WITH_FRICTION)
+    ctl = C.make_controller("joint_pd", model, C.PEG_TASK, 1e-3)
+    q = ik(model, np.array([0.5, 0.3, 0.0]))
+    far_away = C.Reference.still(np.array([0.2, 0.6, 1.0]))
+    command, _ = ctl.step(ctl.initial_state(), C.Sensed(0.0, q, np.zeros(3), np.zeros(3)), far_away)
+    assert command.saturated
+    np.testing.assert_array_equal(np.abs(command.tau), np.asarray(model.tau_max_nm))
+
+
+def test_gain_overrides_are_checked():
+    model = model_of(WITH_FRICTION)
+    with pytest.raises(ValueError, match="gains.kpp_typo is not a gain"):
+        C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3, {"kpp_typo": 1.0})
+    with pytest.raises(ValueError, match="gains.kpf must be"):
+        C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3, {"kpf": -1.0})
+    with pytest.raises(ValueError, match="controller must be one of"):
+        C.make_controller("pid", model, C.PEG_TASK, 1e-3)
+    tuned = C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3, {"kpf": 900, "kpp": [1.0, 2.0, 3.0]})
+    assert tuned.gains.kpf == 900.0 and tuned.gains.kpp == (1.0, 2.0, 3.0)
+
+
+def test_controllers_are_pure_functions_of_their_state():
+    """The same state and inputs give the same command, however often and in whatever order."""
+    model = model_of(WITH_FRICTION)
+    ctl = C.make_controller("hybrid_impedance", model, C.PEG_TASK, 1e-3)
+    x = np.array([0.5, 0.3, 0.0])
+    sensed = C.Sensed(0.0, ik(model, x), np.zeros(3), np.array([1.0, 3.0, 0.1]))
+    _, state = ctl.step(ctl.initial_state(), sensed, C.Reference.still(x))
+    first, _ = ctl.step(state, sensed, C.Reference.still(x))
+    ctl.step(state, C.Sensed(0.0, ik(model, x), np.zeros(3), np.array([9.0, -3.0, 0.0])), C.Reference.still(x))
+    again, _ = ctl.step(state, sensed, C.Reference.still(x))
+    np.testing.assert_array_equal(first.tau, again.tau)
+    assert math.isfinite(first.tau.sum())
+
+
+def test_the_selection_matrix_steps_through_five_levels():
+    """hybrid_pf's diag(S) on the force axis visits 1, 0.8, 0.6, 0.4, 0.2, 0 in order; the abrupt
+    variant goes from 1 to 0 in one tick."""
+    for cid, expected in (("hybrid_pf", [1.0, 0.8, 0.6, 0.4, 0.2, 0.0]), ("hybrid_pf_abrupt", [1.0, 0.0])):
+        levels = []
+        for r, c, o in press_and_slide(cid, FRICTIONLESS, SPRING_WALL):
+            level = round(float(c.selection[0]), 6)
+            if not levels or level != levels[-1]:
+                levels.append(level)
+        assert levels == expected
