@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from .model import ArmModel, Dynamics, dynamics
+from .model import ArmModel, Dynamics, dynamics_lists
 from .signals import Command, ForceFilter, Reference, Sensed, contact_wrench_from_sensor
 
 AXES = ("y", "z", "theta")
@@ -63,35 +64,69 @@ PLATE_TASK = Task(force_axes=(True, False, True))  # section 3.3: Z position, Y 
 
 @dataclass(frozen=True)
 class ControllerState:
-    f_filtered: np.ndarray | None = None
-    x_r: np.ndarray | None = None
-    xd_r: np.ndarray | None = None
+    """What a law carries from one tick to the next; vectors as plain lists of floats."""
+
+    f_filtered: list | None = None
+    x_r: list | None = None
+    xd_r: list | None = None
     switch_level: int = 0  # 0 = all position; gains.switch_steps = fully switched
     switch_origin: tuple[float, float] | None = None  # (t, TCP along the approach axis) at its start
-    tau: np.ndarray | None = None
+    tau: list | None = None
 
 
-def solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with a x = b for a 3x3 ``a`` (Cramer's rule on floats: ~4x faster than numpy's LAPACK
-    call at this size). Raises ZeroDivisionError at a singular ``a``."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
-    b0, b1, b2 = b.tolist()
+class Ref(NamedTuple):
+    """A Reference as plain lists, for the law's arithmetic."""
+
+    x: list
+    xd: list
+    xdd: list
+    f: list
+    fd: list
+    fdd: list
+
+
+# --- 3-vector arithmetic on floats: numpy's per-call overhead would cost more than the maths.
+
+
+def matvec(m: list, v: list) -> list:
+    return [m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2]]
+
+
+def transpose_matvec(m: list, v: list) -> list:
+    return [m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+            m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+            m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2]]
+
+
+def solve3(a: list, b: list) -> list:
+    """x with a x = b for a 3x3 ``a`` (Cramer's rule). Raises ZeroDivisionError when singular."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
+    b0, b1, b2 = b
     c0 = a11 * a22 - a12 * a21
     c1 = a12 * a20 - a10 * a22
     c2 = a10 * a21 - a11 * a20
     det = a00 * c0 + a01 * c1 + a02 * c2
     if abs(det) < 1e-12:
         raise ZeroDivisionError("singular Jacobian")
-    x0 = (b0 * c0 + a01 * (a12 * b2 - b1 * a22) + a02 * (b1 * a21 - a11 * b2)) / det
-    x1 = (a00 * (b1 * a22 - a12 * b2) + b0 * c1 + a02 * (a10 * b2 - b1 * a20)) / det
-    x2 = (a00 * (a11 * b2 - b1 * a21) + a01 * (b1 * a20 - a10 * b2) + b0 * c2) / det
-    return np.array([x0, x1, x2])
+    return [(b0 * c0 + a01 * (a12 * b2 - b1 * a22) + a02 * (b1 * a21 - a11 * b2)) / det,
+            (a00 * (b1 * a22 - a12 * b2) + b0 * c1 + a02 * (a10 * b2 - b1 * a20)) / det,
+            (a00 * (a11 * b2 - b1 * a21) + a01 * (b1 * a20 - a10 * b2) + b0 * c2) / det]
 
 
-def computed_torque(d: Dynamics, a: np.ndarray, f_e: np.ndarray) -> np.ndarray:
+def computed_torque(d: Dynamics, a: list, f_e: list) -> list:
     """tau = M J^-1 (a - Jdot qd) + V qd + G + J^T F_e: the form shared by eqs. 10, 12 and 13,
     which makes the TCP accelerate by ``a`` whatever the contact wrench F_e (if the model is right)."""
-    return d.M @ solve3(d.J, a - d.jdot_qd) + d.h + d.G + d.J.T @ f_e
+    jdq = d.jdot_qd
+    m_x = matvec(d.M, solve3(d.J, [a[0] - jdq[0], a[1] - jdq[1], a[2] - jdq[2]]))
+    jt_f = transpose_matvec(d.J, f_e)
+    return [m_x[i] + d.h[i] + d.G[i] + jt_f[i] for i in range(3)]
+
+
+def per_axis(task: Task, stiff, compliant) -> list:
+    """The compliant value on the task's force axes, the stiff one elsewhere."""
+    return [float(c if f else s) for s, c, f in zip(stiff, compliant, task.force_axes)]
 
 
 class Controller:
@@ -104,45 +139,47 @@ class Controller:
             raise ValueError(f"controller dt must be > 0, got {dt!r}")
         self.model, self.gains, self.task, self.dt = model, gains, task, dt
         self.force_filter = ForceFilter(gains.force_cutoff_hz, dt)
-        self._tau_max = np.asarray(model.tau_max_nm)
-        self._range = None if task.sensor_range is None else np.asarray(task.sensor_range, dtype=float)
+        self._tau_max = list(model.tau_max_nm)
+        self._range = None if task.sensor_range is None else list(task.sensor_range)
 
     def initial_state(self) -> ControllerState:
         return ControllerState()
 
-    def law(self, state: ControllerState, t: float, d: Dynamics, q: np.ndarray, qd: np.ndarray,
-            ref: Reference, f_e: np.ndarray, f_rate: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, ControllerState]:
-        """(tau before saturation, X_r, selection diagonal, state) for one tick."""
+    def law(self, state: ControllerState, t: float, d: Dynamics, q: list, qd: list, ref: Ref,
+            f_e: list, f_rate: list) -> tuple[list, list, list, ControllerState]:
+        """(tau before saturation, X_r, selection diagonal, state) for one tick, all plain lists."""
         raise NotImplementedError
 
     def step(self, state: ControllerState, sensed: Sensed, ref: Reference) -> tuple[Command, ControllerState]:
-        q, qd, wrench = sensed.q, sensed.qd, sensed.wrench_sensor
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        q, qd, wrench = sensed.q.tolist(), sensed.qd.tolist(), sensed.wrench_sensor.tolist()
+        if not math.isfinite(sum(q) + sum(qd)):
             return self._hold(state, ref, "non-finite joint state"), state
-        d = dynamics(self.model, q, qd)
+        d = dynamics_lists(self.model, q, qd)
         fault = ""
-        if not np.all(np.isfinite(wrench)):
+        if not math.isfinite(sum(wrench)):
             fault = "non-finite wrench reading"  # hold the last filtered value
-            raw = state.f_filtered if state.f_filtered is not None else np.zeros(3)
+            raw = state.f_filtered if state.f_filtered is not None else [0.0, 0.0, 0.0]
         else:
-            if self._range is not None and np.any(np.abs(wrench) > self._range):
+            limit = self._range
+            if limit is not None and any(abs(w) > r for w, r in zip(wrench, limit)):
                 fault = "wrench reading beyond the sensor range"
-                wrench = np.clip(wrench, -self._range, self._range)
+                wrench = [min(max(w, -r), r) for w, r in zip(wrench, limit)]
             raw = contact_wrench_from_sensor(self.model, d.x, wrench)
         f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
+        r = Ref(ref.x.tolist(), ref.xd.tolist(), ref.xdd.tolist(), ref.f.tolist(), ref.fd.tolist(), ref.fdd.tolist())
         try:
-            tau, x_r, selection, state = self.law(state, sensed.t, d, q, qd, ref, f_e, f_rate)
+            tau, x_r, selection, state = self.law(state, sensed.t, d, q, qd, r, f_e, f_rate)
         except ZeroDivisionError:
             return self._hold(state, ref, "singular Jacobian"), state
-        clipped = np.clip(tau, -self._tau_max, self._tau_max)
-        if not np.all(np.isfinite(clipped)):
+        if not math.isfinite(sum(tau)):
             return self._hold(state, ref, "non-finite torque from the law"), state
+        clipped = [min(max(v, -m), m) for v, m in zip(tau, self._tau_max)]
         state = ControllerState(f_e, state.x_r, state.xd_r, state.switch_level, state.switch_origin, clipped)
-        saturated = bool(np.any(clipped != tau))
-        return Command(clipped, x_r, selection, f_e, saturated, fault), state
+        command = Command(np.array(clipped), np.array(x_r), np.array(selection), np.array(f_e), clipped != tau, fault)
+        return command, state
 
     def _hold(self, state: ControllerState, ref: Reference, fault: str) -> Command:
         """Inputs the law cannot use: repeat the last torque (zero if none), bounded, and say why."""
-        tau = np.zeros(3) if state.tau is None else state.tau
-        f_e = np.zeros(3) if state.f_filtered is None else state.f_filtered
+        tau = np.zeros(3) if state.tau is None else np.array(state.tau)
+        f_e = np.zeros(3) if state.f_filtered is None else np.array(state.f_filtered)
         return Command(tau, ref.x, np.ones(3), f_e, False, fault)

@@ -16,15 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-import numpy as np
-
-from .base import Controller, ControllerState, computed_torque
+from .base import Controller, ControllerState, Ref, computed_torque, matvec
 from .gains import HybridGains, HybridImpedanceGains
 from .model import Dynamics
-from .signals import Reference
 
 
-def switch_progress(state: ControllerState, t: float, x: np.ndarray, f_e: np.ndarray, task,
+def switch_progress(state: ControllerState, t: float, x: list, f_e: list, task,
                     gains: HybridGains) -> tuple[int, tuple[float, float] | None]:
     """(level, origin): the switch's level in 0..switch_steps and (t, TCP position along the
     approach axis) when it began."""
@@ -40,21 +37,21 @@ def switch_progress(state: ControllerState, t: float, x: np.ndarray, f_e: np.nda
     return min(gains.switch_steps, level), origin
 
 
-def selection_diagonal(level: int, steps: int, force_axes) -> np.ndarray:
+def selection_diagonal(level: int, steps: int, force_axes) -> list:
     """diag(S): 1 on position axes; on force axes 1 - level/steps (1 = position, 0 = force)."""
     fraction = level / steps
-    return np.array([1.0 - fraction if f else 1.0 for f in force_axes])
+    return [1.0 - fraction if f else 1.0 for f in force_axes]
 
 
-def position_acceleration(ref: Reference, x, x_rate, kp, kd) -> np.ndarray:
+def position_acceleration(ref: Ref, x, x_rate, kp, kd) -> list:
     """eq. 14: a_T = Xd'' + Kpp (Xd - X) + Kdp (Xd' - X')."""
-    return ref.xdd + kp * (ref.x - x) + kd * (ref.xd - x_rate)
+    return [ref.xdd[i] + kp[i] * (ref.x[i] - x[i]) + kd[i] * (ref.xd[i] - x_rate[i]) for i in range(3)]
 
 
 class _Hybrid(Controller):
     def __init__(self, model, gains: HybridGains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
-        self._kpp, self._kdp = np.asarray(gains.kpp), np.asarray(gains.kdp)
+        self._kpp, self._kdp = list(gains.kpp), list(gains.kdp)
 
 
 class HybridPF(_Hybrid):
@@ -72,14 +69,16 @@ class HybridPF(_Hybrid):
     id = "hybrid_pf"
     default_gains = HybridGains()
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
         g = self.gains
         level, origin = switch_progress(state, t, d.x, f_e, self.task, g)
         s = selection_diagonal(level, g.switch_steps, self.task.force_axes)
-        x_rate = d.J @ qd
+        x_rate = matvec(d.J, qd)
         a_t = position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
-        a_n = np.asarray(g.force_compliance) * (ref.fdd + g.kpf * (ref.f - f_e) + g.kdf * (ref.fd - f_rate)) - g.kvf * x_rate
-        a = s * a_t + (1.0 - s) * a_n
+        c = g.force_compliance
+        a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - g.kvf * x_rate[i]
+               for i in range(3)]  # eq. 15
+        a = [s[i] * a_t[i] + (1.0 - s[i]) * a_n[i] for i in range(3)]
         state = ControllerState(state.f_filtered, None, None, level, origin, state.tau)
         return computed_torque(d, a, f_e), ref.x, s, state
 
@@ -104,21 +103,23 @@ class HybridImpedance(_Hybrid):
     id = "hybrid_impedance"
     default_gains = HybridImpedanceGains()
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
         g = self.gains
         level, origin = switch_progress(state, t, d.x, f_e, self.task, g)
         s = selection_diagonal(level, g.switch_steps, self.task.force_axes)
-        x_rate = d.J @ qd
-        a = position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
+        x_rate = matvec(d.J, qd)
+        kp, kd = self._kpp, self._kdp
+        a_t = position_acceleration(ref, d.x, x_rate, kp, kd)
         if level == 0:
-            return computed_torque(d, a, f_e), ref.x, s, state
+            return computed_torque(d, a_t, f_e), ref.x, s, state
         x_r = d.x if state.x_r is None else state.x_r
         xd_r = x_rate if state.xd_r is None else state.xd_r
-        xdd_r = ref.xdd + (np.asarray(g.bd_force) * (ref.xd - xd_r) - (f_e - ref.f)) / np.asarray(g.md_force)
-        xd_r = xd_r + xdd_r * self.dt
-        x_r = x_r + xd_r * self.dt
-        a_f = xdd_r + self._kpp * (x_r - d.x) + self._kdp * (xd_r - x_rate)
-        a = s * a + (1.0 - s) * a_f
+        md, bd, dt = g.md_force, g.bd_force, self.dt
+        xdd_r = [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd_r[i]) - (f_e[i] - ref.f[i])) / md[i] for i in range(3)]
+        xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
+        x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
+        a = [s[i] * a_t[i] + (1.0 - s[i]) * (xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]))
+             for i in range(3)]
         state = ControllerState(state.f_filtered, x_r, xd_r, level, origin, state.tau)
-        x_logged = np.where(s < 1.0, x_r, ref.x)
+        x_logged = [x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
         return computed_torque(d, a, f_e), x_logged, s, state

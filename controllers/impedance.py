@@ -4,27 +4,24 @@ inner position loop so that joint friction is fought by feedback instead of by t
 
 from __future__ import annotations
 
-import numpy as np
-
-from .base import Controller, ControllerState, computed_torque
+from .base import Controller, ControllerState, Ref, computed_torque, matvec, per_axis
 from .gains import ImpedanceGains, critical
 from .model import Dynamics
-from .signals import Reference
 
 
-def target_acceleration(ref: Reference, x, xd, f_e, md, bd, kd) -> np.ndarray:
+def target_acceleration(ref: Ref, x, xd, f_e, md, bd, kd) -> list:
     """The acceleration that realises eq. 8, Md (Xd'' - X'') + Bd (Xd' - X') + Kd (Xd - X) = F_e,
     solved for X'' (per axis: the impedance matrices are diagonal)."""
-    return ref.xdd + (bd * (ref.xd - xd) + kd * (ref.x - x) - f_e) / md
+    return [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd[i]) + kd[i] * (ref.x[i] - x[i]) - f_e[i]) / md[i] for i in range(3)]
 
 
 class _ImpedanceLaw(Controller):
     def __init__(self, model, gains: ImpedanceGains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
-        self._md = np.asarray(gains.md)
-        self._kd = np.array([c if f else s for s, c, f in zip(gains.kd_stiff, gains.kd_compliant, task.force_axes)])
-        self._bd = np.asarray(critical(tuple(self._kd), gains.md))
-        self._inner_kp, self._inner_kd = np.asarray(gains.inner_kp), np.asarray(gains.inner_kd)
+        self._md = list(gains.md)
+        self._kd = per_axis(task, gains.kd_stiff, gains.kd_compliant)
+        self._bd = list(critical(tuple(self._kd), gains.md))
+        self._inner_kp, self._inner_kd = list(gains.inner_kp), list(gains.inner_kd)
 
 
 class Impedance(_ImpedanceLaw):
@@ -40,10 +37,9 @@ class Impedance(_ImpedanceLaw):
 
     id = "impedance"
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
-        x_rate = d.J @ qd
-        a = target_acceleration(ref, d.x, x_rate, f_e, self._md, self._bd, self._kd)
-        return computed_torque(d, a, f_e), ref.x, np.ones(3), state
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
+        a = target_acceleration(ref, d.x, matvec(d.J, qd), f_e, self._md, self._bd, self._kd)
+        return computed_torque(d, a, f_e), ref.x, [1.0, 1.0, 1.0], state
 
 
 class ImpedanceInner(_ImpedanceLaw):
@@ -58,12 +54,14 @@ class ImpedanceInner(_ImpedanceLaw):
 
     id = "impedance_inner"
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
         x_r = ref.x if state.x_r is None else state.x_r
         xd_r = ref.xd if state.xd_r is None else state.xd_r
         xdd_r = target_acceleration(ref, x_r, xd_r, f_e, self._md, self._bd, self._kd)  # eq. 11
-        xd_r = xd_r + xdd_r * self.dt
-        x_r = x_r + xd_r * self.dt
-        a = xdd_r + self._inner_kp * (x_r - d.x) + self._inner_kd * (xd_r - d.J @ qd)
+        dt = self.dt
+        xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
+        x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
+        x_rate, kp, kd = matvec(d.J, qd), self._inner_kp, self._inner_kd
+        a = [xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]) for i in range(3)]  # eq. 12
         state = ControllerState(state.f_filtered, x_r, xd_r, state.switch_level, state.switch_origin, state.tau)
-        return computed_torque(d, a, f_e), x_r, np.ones(3), state
+        return computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], state

@@ -3,18 +3,15 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from .base import Controller, ControllerState, solve3
+from .base import Controller, ControllerState, Ref, matvec, per_axis, solve3, transpose_matvec
 from .gains import ImplicitGains, JointPDGains
-from .model import Dynamics, ik, jacobian
-from .signals import Reference
+from .model import Dynamics, ik, kinematics_lists
 
 
-def desired_joint_state(model, ref: Reference) -> tuple[np.ndarray, np.ndarray]:
+def desired_joint_state(model, ref: Ref) -> tuple[list, list]:
     """theta_d = IK(X_d) and theta_d-dot = J(theta_d)^-1 Xd-dot (eq. 3)."""
-    theta_d = ik(model, ref.x)
-    return theta_d, solve3(jacobian(model, theta_d), ref.xd)
+    theta_d = ik(model, ref.x).tolist()
+    return theta_d, solve3(kinematics_lists(model, theta_d)[1], ref.xd)
 
 
 class JointPD(Controller):
@@ -27,12 +24,13 @@ class JointPD(Controller):
 
     def __init__(self, model, gains: JointPDGains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
-        self._kp, self._kv = np.asarray(gains.kp), np.asarray(gains.kv)
+        self._kp, self._kv = list(gains.kp), list(gains.kv)
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
-        tau = self._kp * (theta_d - q) + self._kv * (theta_d_rate - qd) + d.G
-        return tau, ref.x, np.ones(3), state
+        kp, kv, g = self._kp, self._kv, d.G
+        tau = [kp[i] * (theta_d[i] - q[i]) + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
+        return tau, ref.x, [1.0, 1.0, 1.0], state
 
 
 class Implicit(Controller):
@@ -45,10 +43,13 @@ class Implicit(Controller):
 
     def __init__(self, model, gains: ImplicitGains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
-        self._kpx = np.array([c if f else s for s, c, f in zip(gains.kpx_stiff, gains.kpx_compliant, task.force_axes)])
-        self._kv = np.asarray(gains.kv)
+        self._kpx = per_axis(task, gains.kpx_stiff, gains.kpx_compliant)
+        self._kv = list(gains.kv)
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Reference, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
-        tau = d.J.T @ (self._kpx * (d.J @ (theta_d - q))) + self._kv * (theta_d_rate - qd) + d.G
-        return tau, ref.x, np.ones(3), state
+        dx = matvec(d.J, [theta_d[i] - q[i] for i in range(3)])  # J (theta_d - theta)
+        spring = transpose_matvec(d.J, [self._kpx[i] * dx[i] for i in range(3)])
+        kv, g = self._kv, d.G
+        tau = [spring[i] + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
+        return tau, ref.x, [1.0, 1.0, 1.0], state

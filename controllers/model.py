@@ -389,7 +389,7 @@ def gravity(model: ArmModel, q) -> np.ndarray:
 
 
 def dynamics(model: ArmModel, q, qd) -> Dynamics:
-    """Every model term at (q, qd) from one pass of trigonometry: the controllers' per-tick call.
+    """Every model term at (q, qd) from one pass of trigonometry.
 
     Parameters
     ----------
@@ -403,18 +403,22 @@ def dynamics(model: ArmModel, q, qd) -> Dynamics:
         ``x`` = fk, ``J`` = jacobian (eq. 3), ``jdot_qd`` (eq. 9), and the eq. 1 terms ``M``,
         ``h`` = V qd and ``G``, each as the corresponding function returns it.
     """
+    return Dynamics(*(np.array(term) for term in dynamics_lists(model, q, qd)))
+
+
+def dynamics_lists(model: ArmModel, q, qd) -> Dynamics:
+    """:func:`dynamics` as plain lists (matrices as lists of rows): the 1 kHz control path, where
+    building six numpy arrays would cost as much as the model itself."""
     k = model._coefficients
     t = _trig(q)
     w = _absolute_rates(qd)
     pose, jac = _pose_and_jacobian(k, t)
-    return Dynamics(
-        np.array(pose),
-        np.array(jac),
-        np.array(_jdot_qd(k, t, w)),
-        np.array(_mass_matrix(k, t)),
-        np.array(_bias(k, t, w)),
-        np.array(_gravity(k, t)),
-    )
+    return Dynamics(pose, jac, _jdot_qd(k, t, w), _mass_matrix(k, t), _bias(k, t, w), _gravity(k, t))
+
+
+def kinematics_lists(model: ArmModel, q) -> tuple[list, list]:
+    """(TCP pose, Jacobian rows) at ``q`` as plain lists, for the control path."""
+    return _pose_and_jacobian(model._coefficients, _trig(q))
 
 
 def forward_dynamics(model: ArmModel, q, qd, tau, f_tcp=None) -> np.ndarray:

@@ -62,7 +62,7 @@ class Command:
     fault: str
 
 
-def contact_wrench_from_sensor(model: ArmModel, x: np.ndarray, wrench_sensor: np.ndarray) -> np.ndarray:
+def contact_wrench_from_sensor(model: ArmModel, x, wrench_sensor) -> list:
     """F_e (eq. 1): the wrench the TCP exerts on the environment, world frame, moment about the TCP.
 
     At rest the tool's balance gives: reading (rotated to the world) = F_contact + m_t g, where
@@ -81,7 +81,7 @@ def contact_wrench_from_sensor(model: ArmModel, x: np.ndarray, wrench_sensor: np
     # M_contact@tcp = M_contact@flange - (tcp - flange) x F_contact
     lever = model.tool_length_m
     m_contact_tcp = m_contact_flange - lever * (c * contact_z - s * contact_y)
-    return np.array([-contact_y, -contact_z, -m_contact_tcp])
+    return [-contact_y, -contact_z, -m_contact_tcp]
 
 
 class ForceFilter:
@@ -95,9 +95,10 @@ class ForceFilter:
         self.alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
         self.dt = dt
 
-    def update(self, previous: np.ndarray | None, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(filtered, rate) from the previous filtered value (None on the first tick)."""
+    def update(self, previous: list | None, raw: list) -> tuple[list, list]:
+        """(filtered, rate) from the previous filtered value (None on the first tick), as lists."""
         if previous is None:
-            return raw.copy(), np.zeros(3)
-        filtered = previous + self.alpha * (raw - previous)
-        return filtered, (filtered - previous) / self.dt
+            return list(raw), [0.0, 0.0, 0.0]
+        a, dt = self.alpha, self.dt
+        filtered = [p + a * (r - p) for p, r in zip(previous, raw)]
+        return filtered, [(f - p) / dt for f, p in zip(filtered, previous)]
