@@ -11,7 +11,7 @@ from .gains import HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGa
 from .hybrid import HybridImpedance, HybridPF, HybridPFAbrupt
 from .impedance import Impedance, ImpedanceInner
 from .joint_space import Implicit, JointPD
-from .model import ArmModel
+from .model import ArmModel, with_model_error
 from .signals import Command, Reference, Sensed, contact_wrench_from_sensor
 
 _LAWS = {

@@ -72,6 +72,7 @@ class ControllerState:
     switch_level: int = 0  # 0 = all position; gains.switch_steps = fully switched
     switch_origin: tuple[float, float] | None = None  # (t, TCP along the approach axis) at its start
     tau: list | None = None
+    x_rate: list | None = None  # J q' at the previous tick, for the tool-inertia estimate
 
 
 class Ref(NamedTuple):
@@ -117,7 +118,8 @@ def solve3(a: list, b: list) -> list:
 
 def computed_torque(d: Dynamics, a: list, f_e: list) -> list:
     """tau = M J^-1 (a - Jdot qd) + V qd + G + J^T F_e: the form shared by eqs. 10, 12 and 13,
-    which makes the TCP accelerate by ``a`` whatever the contact wrench F_e (if the model is right)."""
+    which makes the TCP accelerate by ``a`` whatever the contact wrench ``f_e`` (if the model is
+    right). Hybrid laws pass only the force subspace's share of F_e (see ``hybrid.py``)."""
     jdq = d.jdot_qd
     m_x = matvec(d.M, solve3(d.J, [a[0] - jdq[0], a[1] - jdq[1], a[2] - jdq[2]]))
     jt_f = transpose_matvec(d.J, f_e)
@@ -145,9 +147,10 @@ class Controller:
     def initial_state(self) -> ControllerState:
         return ControllerState()
 
-    def law(self, state: ControllerState, t: float, d: Dynamics, q: list, qd: list, ref: Ref,
-            f_e: list, f_rate: list) -> tuple[list, list, list, ControllerState]:
-        """(tau before saturation, X_r, selection diagonal, state) for one tick, all plain lists."""
+    def law(self, state: ControllerState, t: float, d: Dynamics, q: list, qd: list, x_rate: list,
+            ref: Ref, f_e: list, f_rate: list) -> tuple[list, list, list, ControllerState]:
+        """(tau before saturation, X_r, selection diagonal, state) for one tick, all plain lists;
+        ``x_rate`` is X' = J q'."""
         raise NotImplementedError
 
     def step(self, state: ControllerState, sensed: Sensed, ref: Reference) -> tuple[Command, ControllerState]:
@@ -155,6 +158,7 @@ class Controller:
         if not math.isfinite(sum(q) + sum(qd)):
             return self._hold(state, ref, "non-finite joint state"), state
         d = dynamics_lists(self.model, q, qd)
+        x_rate = matvec(d.J, qd)
         fault = ""
         if not math.isfinite(sum(wrench)):
             fault = "non-finite wrench reading"  # hold the last filtered value
@@ -164,19 +168,26 @@ class Controller:
             if limit is not None and any(abs(w) > r for w, r in zip(wrench, limit)):
                 fault = "wrench reading beyond the sensor range"
                 wrench = [min(max(w, -r), r) for w, r in zip(wrench, limit)]
-            raw = contact_wrench_from_sensor(self.model, d.x, wrench)
+            raw = contact_wrench_from_sensor(self.model, d.x, wrench, self._tcp_accel(state, x_rate))
         f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
         r = Ref(ref.x.tolist(), ref.xd.tolist(), ref.xdd.tolist(), ref.f.tolist(), ref.fd.tolist(), ref.fdd.tolist())
         try:
-            tau, x_r, selection, state = self.law(state, sensed.t, d, q, qd, r, f_e, f_rate)
+            tau, x_r, selection, state = self.law(state, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)
         except ZeroDivisionError:
             return self._hold(state, ref, "singular Jacobian"), state
         if not math.isfinite(sum(tau)):
             return self._hold(state, ref, "non-finite torque from the law"), state
         clipped = [min(max(v, -m), m) for v, m in zip(tau, self._tau_max)]
-        state = ControllerState(f_e, state.x_r, state.xd_r, state.switch_level, state.switch_origin, clipped)
-        command = Command(np.array(clipped), np.array(x_r), np.array(selection), np.array(f_e), clipped != tau, fault)
-        return command, state
+        state = ControllerState(f_e, state.x_r, state.xd_r, state.switch_level, state.switch_origin, clipped, x_rate)
+        out = np.array((clipped, x_r, selection, f_e))  # one allocation for the four outputs
+        return Command(out[0], out[1], out[2], out[3], clipped != tau, fault), state
+
+    def _tcp_accel(self, state: ControllerState, x_rate: list) -> list | None:
+        """The TCP's acceleration over the last tick, from the change of J q' (None on the first)."""
+        if state.x_rate is None:
+            return None
+        previous, dt = state.x_rate, self.dt
+        return [(x_rate[i] - previous[i]) / dt for i in range(3)]
 
     def _hold(self, state: ControllerState, ref: Reference, fault: str) -> Command:
         """Inputs the law cannot use: repeat the last torque (zero if none), bounded, and say why."""

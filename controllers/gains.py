@@ -62,9 +62,11 @@ class ImplicitGains(CommonGains):
 @dataclass(frozen=True)
 class ImpedanceGains(CommonGains):
     """eqs. 8, 10, 11: target inertia Md (kg, kg, kg m^2), stiffness Kd stiff / reduced; Bd critical.
+    Md is of the order of the arm's own task inertia (4-10 kg, 0.13 kg m^2 at the peg pose): eq. 10
+    feeds F_e back with gain Lambda / Md, and at Md = 2 kg that loop diverged on the rigid bore.
     ``inner_kp``, ``inner_kd`` (1/s^2, 1/s per axis): the inner position loop of eq. 12."""
 
-    md: Triple = (2.0, 2.0, 0.02)
+    md: Triple = (5.0, 5.0, 0.05)
     kd_stiff: Triple = (6000.0, 6000.0, 300.0)
     kd_compliant: Triple = (600.0, 600.0, 3.0)
     inner_kp: Triple = _KP
@@ -76,9 +78,13 @@ class HybridGains(CommonGains):
     """eqs. 13-15. Position subspace (eq. 14): Kpp, Kdp (1/s^2, 1/s per axis). Force subspace (eq. 15):
     Kpf, Kdf (1/s^2, 1/s) on the force error, scaled into an acceleration by the assumed contact
     compliance ``force_compliance`` (m/N, rad/(N m)): a_N = C (F_d'' + Kpf (F_d - F) + Kdf (F_d' - F'))
-    - Kvf X'. The last term (``kvf``, 1/s) is active damping in the force subspace, which eq. 15 leaves
-    to the contact: without it a tool that bounces off the surface floats free (it vanishes at rest,
-    so the equilibrium F = F_d is unchanged).
+    - Kvf X'. The last term (``kvf``, 1/s per axis) is active damping in the force subspace, which
+    eq. 15 leaves to the contact (it vanishes at rest, so the equilibrium F = F_d is unchanged). An
+    axis regulated to F_d = 0 out of contact (the peg's Z) has nothing else holding it: measured on
+    the peg task with joint friction, stiction breaks the computed-torque decoupling, the free axis
+    is driven by the position loops, and at 10 /s the arm ran away to torque saturation; 120 /s
+    contains it. A push axis (the plate's Y) is driven by F_d onto the surface, which then holds
+    it; 10 /s there leaves the approach the law's own (and so the abrupt switch's effect visible).
     The switch (see ``hybrid.py``): ``switch_steps`` levels, one per ``switch_step_m`` of TCP travel
     along the approach axis or per ``switch_step_s``, whichever comes first, from the task's
     switch start or from F_e first exceeding ``contact_threshold_n``."""
@@ -87,7 +93,7 @@ class HybridGains(CommonGains):
     kdp: Triple = _KD
     kpf: float = 1500.0
     kdf: float = 4.0
-    kvf: float = 10.0
+    kvf: Triple = (10.0, 120.0, 120.0)
     force_compliance: Triple = (1e-4, 1e-4, 0.01)
     switch_steps: int = 5
     switch_step_m: float = 1e-3

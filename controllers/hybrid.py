@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from .base import Controller, ControllerState, Ref, computed_torque, matvec
+from .base import Controller, ControllerState, Ref, computed_torque
 from .gains import HybridGains, HybridImpedanceGains
 from .model import Dynamics
 
@@ -63,20 +63,21 @@ class HybridPF(_Hybrid):
 
     F and F' are the filtered F_e and its backward difference: on a noisy sensor F' is noisy, which
     is the paper's objection to this law. C (m/N, rad/(N m)) is the assumed contact compliance that
-    turns eq. 15's force dynamics into an acceleration; Kvf X' is active damping (see ``HybridGains``). Inputs: q, q', the sensor reading, X_d, F_d
+    turns eq. 15's force dynamics into an acceleration; Kvf X' is active damping (see ``HybridGains``).
+    F_e has the tool's inertia removed (``contact_wrench_from_sensor``): uncompensated, it closes a
+    positive loop through J^T F_e that ran the arm away in free space. Inputs: q, q', the sensor reading, X_d, F_d
     and their rates. Outputs: torques (N m) and diag(S)."""
 
     id = "hybrid_pf"
     default_gains = HybridGains()
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
         g = self.gains
         level, origin = switch_progress(state, t, d.x, f_e, self.task, g)
         s = selection_diagonal(level, g.switch_steps, self.task.force_axes)
-        x_rate = matvec(d.J, qd)
         a_t = position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
-        c = g.force_compliance
-        a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - g.kvf * x_rate[i]
+        c, kv = g.force_compliance, g.kvf
+        a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - kv[i] * x_rate[i]
                for i in range(3)]  # eq. 15
         a = [s[i] * a_t[i] + (1.0 - s[i]) * a_n[i] for i in range(3)]
         state = ControllerState(state.f_filtered, None, None, level, origin, state.tau)
@@ -103,11 +104,10 @@ class HybridImpedance(_Hybrid):
     id = "hybrid_impedance"
     default_gains = HybridImpedanceGains()
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
         g = self.gains
         level, origin = switch_progress(state, t, d.x, f_e, self.task, g)
         s = selection_diagonal(level, g.switch_steps, self.task.force_axes)
-        x_rate = matvec(d.J, qd)
         kp, kd = self._kpp, self._kdp
         a_t = position_acceleration(ref, d.x, x_rate, kp, kd)
         if level == 0:

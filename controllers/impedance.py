@@ -4,7 +4,7 @@ inner position loop so that joint friction is fought by feedback instead of by t
 
 from __future__ import annotations
 
-from .base import Controller, ControllerState, Ref, computed_torque, matvec, per_axis
+from .base import Controller, ControllerState, Ref, computed_torque, per_axis
 from .gains import ImpedanceGains, critical
 from .model import Dynamics
 
@@ -37,8 +37,8 @@ class Impedance(_ImpedanceLaw):
 
     id = "impedance"
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
-        a = target_acceleration(ref, d.x, matvec(d.J, qd), f_e, self._md, self._bd, self._kd)
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
+        a = target_acceleration(ref, d.x, x_rate, f_e, self._md, self._bd, self._kd)
         return computed_torque(d, a, f_e), ref.x, [1.0, 1.0, 1.0], state
 
 
@@ -54,14 +54,14 @@ class ImpedanceInner(_ImpedanceLaw):
 
     id = "impedance_inner"
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, ref: Ref, f_e, f_rate):
+    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
         x_r = ref.x if state.x_r is None else state.x_r
         xd_r = ref.xd if state.xd_r is None else state.xd_r
         xdd_r = target_acceleration(ref, x_r, xd_r, f_e, self._md, self._bd, self._kd)  # eq. 11
         dt = self.dt
         xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
         x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
-        x_rate, kp, kd = matvec(d.J, qd), self._inner_kp, self._inner_kd
+        kp, kd = self._inner_kp, self._inner_kd
         a = [xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]) for i in range(3)]  # eq. 12
         state = ControllerState(state.f_filtered, x_r, xd_r, state.switch_level, state.switch_origin, state.tau)
         return computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], state

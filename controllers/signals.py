@@ -62,24 +62,34 @@ class Command:
     fault: str
 
 
-def contact_wrench_from_sensor(model: ArmModel, x, wrench_sensor) -> list:
+def contact_wrench_from_sensor(model: ArmModel, x, wrench_sensor, tcp_accel=None) -> list:
     """F_e (eq. 1): the wrench the TCP exerts on the environment, world frame, moment about the TCP.
 
-    At rest the tool's balance gives: reading (rotated to the world) = F_contact + m_t g, where
-    F_contact = -F_e is the environment's push on the tool; moments about the flange add the weight's
-    moment at the tool's centre of mass and F_contact's at the TCP. The tool's own inertia is
-    neglected (it is small and would need accelerations the controller does not measure).
+    The tool's balance gives: reading (rotated to the world) = F_contact + m_t g - m_t a_c, where
+    F_contact = -F_e is the environment's push on the tool and a_c its centre of mass's
+    acceleration; moments about the flange add the weight's and the inertia's moments at the centre
+    of mass and F_contact's at the TCP. ``tcp_accel`` (y'', z'', theta'') is the controller's estimate
+    of the TCP's acceleration; without it the tool is taken as at rest. Uncompensated, a moving
+    tool's inertia reads as contact, and a law that feeds F_e back (eq. 13's J^T F_e) pushes along it.
     """
     theta = x[2]
     c, s = math.cos(theta), math.sin(theta)
     fy_s, fz_s, m_s = wrench_sensor
     fy, fz = c * fy_s - s * fz_s, s * fy_s + c * fz_s  # sensor -> world
-    weight = model.tool_mass_kg * model.gravity_mps2
-    contact_y, contact_z = fy, fz + weight
-    # moments about the flange: m_s = M_contact@flange + (com - flange) x (0, -weight)
-    m_contact_flange = m_s + model.tool_com_m * c * weight
+    m = model.tool_mass_kg
+    lever = model.tool_length_m  # flange -> TCP along the tool axis
+    back = lever - model.tool_com_m  # TCP -> centre of mass, backwards along the axis
+    ay = az = alpha = 0.0
+    if tcp_accel is not None:
+        # a_c = a_tcp + alpha x r - omega^2 r with r = com - tcp = -back (c, s); omega^2 is dropped
+        alpha = tcp_accel[2]
+        ay, az = tcp_accel[0] + alpha * back * s, tcp_accel[1] - alpha * back * c
+    weight = m * model.gravity_mps2
+    contact_y, contact_z = fy + m * ay, fz + weight + m * az
+    # about the flange: m_s = M_contact@flange + (com - flange) x (m g - m a_c) - I_t alpha
+    com = model.tool_com_m
+    m_contact_flange = m_s + com * c * weight - com * m * (c * az - s * ay) + model.tool_inertia_kgm2 * alpha
     # M_contact@tcp = M_contact@flange - (tcp - flange) x F_contact
-    lever = model.tool_length_m
     m_contact_tcp = m_contact_flange - lever * (c * contact_z - s * contact_y)
     return [-contact_y, -contact_z, -m_contact_tcp]
 
