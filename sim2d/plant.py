@@ -122,6 +122,7 @@ class Plant:
         space.iterations = physics.iterations
         space.collision_slop = physics.collision_slop_m
         space.sleep_time_threshold = float("inf")
+        self._shape_count = 0
         self._build_arm()
         self._build_environment()
         self._arbiter_buf = batch.Buffer()
@@ -166,7 +167,8 @@ class Plant:
         for shape in self._tool_shapes:
             shape.friction = self.scene.contact_mu
             shape.filter = pymunk.ShapeFilter(categories=_TOOL_CATEGORY, mask=_ENV_CATEGORY)
-        space.add(*self._tool_shapes)
+        for shape in self._tool_shapes:
+            self._add_shape(shape)
 
         self._pivots, self._actuators, self._coulomb, self._viscous = [], [], [], []
         for i in range(N_JOINTS):
@@ -188,6 +190,14 @@ class Plant:
             if arm.friction.enabled and arm.friction.viscous_nms[i] > 0:
                 space.add(pymunk.DampedRotarySpring(child, parent, 0.0, 0.0, arm.friction.viscous_nms[i]))
                 self._viscous.append((i, arm.friction.viscous_nms[i]))
+
+    def _add_shape(self, shape: pymunk.Shape) -> None:
+        """Chipmunk numbers shapes from a process-wide counter and orders contacts by those numbers,
+        so a trial would depend on what its process ran before: number them per plant, before they
+        enter the space (renumbering an indexed shape corrupts the index)."""
+        self._shape_count += 1
+        lib.cpShapeSetHashID(shape._shape, self._shape_count)
+        self.space.add(shape)
 
     def _tool_collision_shapes(self) -> list[pymunk.Shape]:
         """The tool's collision geometry in link 3's frame (x along the tool axis from joint 3).
@@ -229,7 +239,7 @@ class Plant:
             shape = pymunk.Poly(body, local)
             shape.friction = 1.0  # Chipmunk multiplies the two shapes' coefficients
             shape.filter = pymunk.ShapeFilter(categories=_ENV_CATEGORY, mask=_TOOL_CATEGORY)
-            space.add(shape)
+            self._add_shape(shape)
 
     # --- state -------------------------------------------------------------------------------
 
@@ -259,6 +269,13 @@ class Plant:
         a1, a2, a3 = (b.angle for b in self.links)
         w1, w2, w3 = (b.angular_velocity for b in self.links)
         return np.array([a1, a2 - a1, a3 - a2]), np.array([w1, w2 - w1, w3 - w2])
+
+    def joint_points(self) -> list[tuple[float, float]]:
+        """(Y, Z) of the base, joint 2, joint 3, the flange and the TCP: the arm as a polyline."""
+        l3 = self.links[2]
+        flange, tcp = l3.local_to_world(self._flange_local), l3.local_to_world(self._tcp_local)
+        points = [tuple(self.arm.base_yz_m)] + [(b.position.x, b.position.y) for b in self.links[1:]]
+        return points + [(flange.x, flange.y), (tcp.x, tcp.y)]
 
     def tcp_pose(self) -> np.ndarray:
         body = self.links[2]
@@ -327,14 +344,15 @@ class Plant:
         contacts, which is exact for the usual one-point contacts. For a two-point (line) contact
         the split between its ends is read from Chipmunk at the last substep and that correction
         is held over the tick."""
-        # plain floats: a tick has ~10 rows, where numpy's per-call overhead costs 5x a loop
+        # Plain floats (a tick has ~10 rows, where numpy's per-call overhead costs 5x a loop), summed
+        # with math.fsum: Chipmunk lists arbiters in an order set by memory addresses, and only an
+        # exactly rounded sum makes a trial independent of the process it runs in.
         floats = memoryview(self._arbiter_buf.float_buf()).cast("d")
         ints = memoryview(self._arbiter_buf.int_buf()).cast("P")
         tool = self._tool_body_id
-        j_y = j_z = torque = depth = 0.0  # torque about the world origin
-        count = 0
-        last_y = last_z = last_torque = 0.0
-        line_contact_at_end = False
+        j_y, j_z, torque = [], [], []  # torque about the world origin
+        last_y, last_z, last_torque = [], [], []
+        depth, count, line_contact_at_end = 0.0, 0, False
         for row in range(len(ints) // 3):
             n_points = ints[3 * row + 2]
             if n_points == 0:
@@ -350,18 +368,25 @@ class Plant:
                 pz = (floats[f + 3] + floats[f + 5] + floats[f + 8] + floats[f + 10]) / 4
                 deepest = min(floats[f + 6], floats[f + 11])
             row_torque = py * iz - pz * iy
-            j_y, j_z, torque = j_y + iy, j_z + iz, torque + row_torque
+            j_y.append(iy)
+            j_z.append(iz)
+            torque.append(row_torque)
             depth = max(depth, -deepest)
             if row >= rows_before_last:
                 count += n_points
-                last_y, last_z, last_torque = last_y + iy, last_z + iz, last_torque + row_torque
+                last_y.append(iy)
+                last_z.append(iz)
+                last_torque.append(row_torque)
                 line_contact_at_end |= n_points == 2
-        moment = torque - (tcp[0] * j_z - tcp[1] * j_y)
+        if not j_y:
+            return np.zeros(3), 0, 0.0
+        force_y, force_z = math.fsum(j_y), math.fsum(j_z)
+        moment = math.fsum(torque) - (tcp[0] * force_z - tcp[1] * force_y)
         if line_contact_at_end:
-            midpoint = last_torque - (tcp[0] * last_z - tcp[1] * last_y)
+            midpoint = math.fsum(last_torque) - (tcp[0] * math.fsum(last_z) - tcp[1] * math.fsum(last_y))
             moment += (self._last_substep_moment(tcp) - midpoint) * self.physics.substeps
         dt = self.physics.dt
-        return np.array([j_y / dt, j_z / dt, moment / dt]), count, depth
+        return np.array([force_y / dt, force_z / dt, moment / dt]), count, depth
 
     def _last_substep_moment(self, tcp: tuple[float, float]) -> float:
         """The last substep's contact impulse moment about the TCP from each contact point's own

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -22,3 +24,31 @@ def minimum_jerk(x0: np.ndarray, x1: np.ndarray, duration_s: float, t: float) ->
     ds = 30 * tau**2 * (1 - tau) ** 2 / duration_s
     dds = 60 * tau * (1 - 3 * tau + 2 * tau**2) / duration_s**2
     return x0 + s * delta, ds * delta, dds * delta
+
+
+def cruise_distance(distance_m: float, speed_mps: float, ramp_s: float, t: float) -> tuple[float, float, float]:
+    """Travel along a line: speed ramps up over ``ramp_s`` as a raised cosine, cruises at
+    ``speed_mps`` and ramps down to stop after ``distance_m``. Returns (s, s', s'') at time t."""
+    if not (distance_m > 0 and speed_mps > 0 and ramp_s > 0):
+        raise ValueError(f"cruise needs distance, speed and ramp > 0, got {distance_m!r}, {speed_mps!r}, {ramp_s!r}")
+    ramp_distance = speed_mps * ramp_s / 2
+    cruise_s = distance_m / speed_mps - ramp_s
+    if cruise_s < 0:
+        raise ValueError(f"a {distance_m} m move cannot reach {speed_mps} m/s with {ramp_s} s ramps")
+    end_s = cruise_s + 2 * ramp_s
+    w = math.pi / ramp_s
+    if t <= 0:
+        return 0.0, 0.0, 0.0
+    if t < ramp_s:  # v = V/2 (1 - cos(w t))
+        return (speed_mps / 2) * (t - math.sin(w * t) / w), (speed_mps / 2) * (1 - math.cos(w * t)), (speed_mps / 2) * w * math.sin(w * t)
+    if t < ramp_s + cruise_s:
+        return ramp_distance + speed_mps * (t - ramp_s), speed_mps, 0.0
+    if t < end_s:
+        u = t - ramp_s - cruise_s  # v = V/2 (1 + cos(w u))
+        s = ramp_distance + speed_mps * cruise_s + (speed_mps / 2) * (u + math.sin(w * u) / w)
+        return s, (speed_mps / 2) * (1 + math.cos(w * u)), -(speed_mps / 2) * w * math.sin(w * u)
+    return distance_m, 0.0, 0.0
+
+
+def cruise_duration(distance_m: float, speed_mps: float, ramp_s: float) -> float:
+    return distance_m / speed_mps + ramp_s

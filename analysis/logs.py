@@ -1,0 +1,360 @@
+"""Trial logs (MCAP) into polars, from the files alone.
+
+``read_trial(path)`` returns a ``TrialLog``:
+
+- ``topics``: one ``polars.DataFrame`` per topic of DESIGN.md's table that has messages, in
+  time order. Column ``t`` is the message log time in seconds (float64; the log stores integer
+  nanoseconds of simulation time), then one column per field. Numbers are ``Float64`` (JSON
+  ``null``, written for non-finite values, reads as null), booleans ``Boolean``. A list field
+  ``name`` of k numbers becomes k columns ``name0 .. name{k-1}``: ``/joint_state`` has
+  ``q0 q1 q2 qd0 qd1 qd2 tau0 tau1 tau2 tau_friction0 tau_friction1 tau_friction2``,
+  ``/selection`` has ``s0 s1 s2`` (over y, z, theta). Fields beyond DESIGN's are kept by the
+  same rules. Other topics (``/scene``, Foxglove's) are not decoded unless asked for.
+- ``metadata``: the ``trial`` metadata record, each value decoded from its JSON text.
+- ``complete``: True if the file was read through its index to the end, intact.
+- ``problems``: what was wrong, one sentence each (truncation, missing topics or fields,
+  undecodable messages). Empty for a good log.
+
+A file whose writer died (no footer), or that is cut or damaged, is read sequentially up to
+the damage: the messages of the chunks before it are kept, ``complete`` is False and
+``problems`` says where reading stopped. A missing, empty or non-MCAP file raises ``LogError``.
+
+Imports mcap, orjson, polars and numpy only: no simulator, controller or trial code.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import orjson
+import polars as pl
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, DataEnd, Message, Metadata
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+METADATA_RECORD = "trial"
+
+#: DESIGN.md's topics and their fields (the contract; a list field expands to name0..).
+DESIGN_TOPICS: dict[str, tuple[str, ...]] = {
+    "/joint_state": ("q", "qd", "tau", "tau_friction"),
+    "/ee": ("y", "z", "theta"),
+    "/ee_desired": ("y", "z", "theta"),
+    "/ee_reference": ("y", "z", "theta"),
+    "/wrench": ("fy", "fz", "mx"),
+    "/contact": ("fy", "fz", "mx", "in_contact", "max_penetration"),
+    "/selection": ("s",),
+}
+
+
+class LogError(Exception):
+    """A log that cannot be read at all: missing, empty, or not an MCAP file."""
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")
+
+
+@dataclass(frozen=True)
+class TrialLog:
+    """One trial's log as read from its MCAP file (see the module docstring)."""
+
+    path: Path
+    topics: dict[str, pl.DataFrame]
+    metadata: dict[str, Any]
+    complete: bool
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def message_count(self) -> int:
+        """Messages decoded into ``topics``."""
+        return sum(df.height for df in self.topics.values())
+
+
+class _Collected:
+    """Raw messages per topic and metadata records, as read from the file."""
+
+    def __init__(self) -> None:
+        self.times: dict[str, list[int]] = {}
+        self.payloads: dict[str, list[bytes]] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.encodings: dict[str, str] = {}
+        self.seen = 0  # messages read, any topic (counted by the sequential path)
+
+    def add(self, channel: Channel, message: Message) -> None:
+        topic = channel.topic
+        times = self.times.get(topic)
+        if times is None:
+            times = self.times[topic] = []
+            self.payloads[topic] = []
+            self.encodings[topic] = channel.message_encoding
+        times.append(message.log_time)
+        self.payloads[topic].append(message.data)
+
+
+_OP_MESSAGE, _OP_MESSAGE_INDEX = 0x05, 0x07
+_MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log and publish time
+
+
+def _gather_u64(data: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """Little-endian u64 values at byte offsets ``at`` of ``data`` (uint8), unaligned."""
+    return data[at[:, None] + np.arange(8)].copy().view("<u8").ravel()
+
+
+def _read_by_message_index(stream: IO[bytes], size: int, wanted: set[str]) -> _Collected:
+    """Fastest path: the summary's chunk indexes and each chunk's message indexes. Only the
+    wanted channels' messages are cut out of each (CRC-checked) chunk, with numpy, instead of
+    parsing every record in Python. Raises on anything unexpected (the caller falls back)."""
+    out = _Collected()
+    reader = SeekingReader(stream, validate_crcs=True, record_size_limit=size)
+    summary = reader.get_summary()
+    if summary is None or not summary.chunk_indexes:
+        raise ValueError("no chunk index")
+    for record in reader.iter_metadata():
+        out.metadata[record.name] = record.metadata
+    channels = {cid: ch for cid, ch in summary.channels.items() if ch.topic in wanted}
+    if not channels:
+        return out
+    parts: dict[int, list[tuple[np.ndarray, list[bytes]]]] = {cid: [] for cid in channels}
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        present = [cid for cid in channels if cid in index.message_index_offsets]
+        if not present:
+            continue
+        end = index.chunk_start_offset + index.chunk_length + index.message_index_length
+        if end > size:
+            raise ValueError("chunk index points past the end of the file")
+        stream.seek(index.chunk_start_offset)
+        head = stream.read(9)
+        if len(head) != 9 or head[0] != 0x06:
+            raise ValueError("chunk index does not point at a chunk")
+        chunk = Chunk.read(ReadDataStream(stream))
+        data_stream, n_bytes = get_chunk_data_stream(chunk, validate_crc=True)
+        raw = data_stream.read(n_bytes)
+        data = np.frombuffer(raw, dtype=np.uint8)
+        for cid in present:
+            stream.seek(index.message_index_offsets[cid])
+            head = stream.read(15)
+            if len(head) != 15 or head[0] != _OP_MESSAGE_INDEX:
+                raise ValueError("message index offset does not point at a message index")
+            if int.from_bytes(head[9:11], "little") != cid:
+                raise ValueError("message index of another channel")
+            n_entry_bytes = int.from_bytes(head[11:15], "little")
+            entries = np.frombuffer(stream.read(n_entry_bytes), dtype="<u8").reshape(-1, 2)
+            if entries.shape[0] == 0:
+                continue
+            offsets = entries[:, 1].astype(np.int64)
+            if offsets.max() + _MESSAGE_HEADER > n_bytes:
+                raise ValueError("message index points past its chunk")
+            lengths = _gather_u64(data, offsets + 1).astype(np.int64)
+            starts = offsets + _MESSAGE_HEADER
+            ends = offsets + 9 + lengths
+            ok_channel = (data[offsets + 9].astype(np.int64) | (data[offsets + 10].astype(np.int64) << 8)) == cid
+            if (np.any(data[offsets] != _OP_MESSAGE) or not np.all(ok_channel)
+                    or np.any(ends > n_bytes) or np.any(ends < starts)):
+                raise ValueError("message index does not match its chunk")
+            log_times = _gather_u64(data, offsets + 15)
+            payloads = [raw[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
+            parts[cid].append((log_times, payloads))
+    for cid, chunks in parts.items():
+        if not chunks:
+            continue
+        channel = channels[cid]
+        topic = channel.topic
+        times = out.times.setdefault(topic, [])
+        payloads = out.payloads.setdefault(topic, [])
+        out.encodings.setdefault(topic, channel.message_encoding)
+        for log_times, chunk_payloads in chunks:
+            times.extend(log_times.tolist())
+            payloads.extend(chunk_payloads)
+    return out
+
+
+def _read_indexed(stream: IO[bytes], size: int, wanted: set[str]) -> _Collected:
+    """Fast path: the summary's chunk index, messages in file order (``make_reader``'s
+    SeekingReader, with no record allowed to be larger than the file)."""
+    out = _Collected()
+    reader = SeekingReader(stream, validate_crcs=True, record_size_limit=size)
+    for record in reader.iter_metadata():
+        out.metadata[record.name] = record.metadata
+    for _schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=False):
+        out.add(channel, message)
+    return out
+
+
+def _read_sequential(stream: IO[bytes], size: int, wanted: set[str]
+                     ) -> tuple[_Collected, Exception | None, bool]:
+    """Tolerant path: records in order until the damage. Returns what was read, the error that
+    stopped it (None if the footer was reached) and whether the data section was complete.
+    A chunk is decoded whole (CRC-checked) or not at all, so only intact chunks count."""
+    out = _Collected()
+    channels: dict[int, Channel] = {}
+    data_end = False
+    try:
+        for record in StreamReader(stream, validate_crcs=True, record_size_limit=size).records:
+            if isinstance(record, Message):
+                out.seen += 1
+                channel = channels.get(record.channel_id)
+                if channel is not None and channel.topic in wanted:
+                    out.add(channel, record)
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata):
+                out.metadata[record.name] = record.metadata
+            elif isinstance(record, DataEnd):
+                data_end = True
+    except Exception as exc:  # noqa: BLE001 - any damage ends the read; it is reported
+        return out, exc, data_end
+    return out, None, data_end
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, EndOfFile):
+        return "the file ends before the MCAP footer (cut short, or its writer did not finish)"
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _decode_rows(topic: str, payloads: list[bytes], problems: list[str]
+                 ) -> tuple[list[Any], np.ndarray]:
+    """JSON objects of a topic, and a mask of the messages that decoded to an object."""
+    try:
+        rows = orjson.loads(b"[" + b",".join(payloads) + b"]")
+        if all(isinstance(r, dict) for r in rows):
+            return rows, np.ones(len(rows), dtype=bool)
+    except orjson.JSONDecodeError:
+        pass
+    rows, ok = [], np.zeros(len(payloads), dtype=bool)
+    for i, data in enumerate(payloads):
+        try:
+            row = orjson.loads(data)
+        except orjson.JSONDecodeError:
+            continue
+        if isinstance(row, dict):
+            rows.append(row)
+            ok[i] = True
+    problems.append(f"topic {topic}: {len(payloads) - len(rows)} of {len(payloads)} messages are "
+                    "not JSON objects; skipped")
+    return rows, ok
+
+
+def _columns(topic: str, name: str, values: list[Any], problems: list[str]) -> list[pl.Series]:
+    sample = next((v for v in values if v is not None), None)
+    if sample is None:
+        problems.append(f"topic {topic}: field {name} missing")
+        return []
+    if isinstance(sample, list):
+        k = len(sample)
+        if all(isinstance(v, list) and len(v) == k for v in values):
+            parts = list(zip(*values)) if k else []
+        else:
+            problems.append(f"topic {topic}: field {name} is not a list of {k} in every message")
+            parts = [[v[j] if isinstance(v, list) and len(v) > j else None for v in values]
+                     for j in range(k)]
+        return [pl.Series(f"{name}{j}", part, dtype=pl.Float64, strict=False)
+                for j, part in enumerate(parts)]
+    dtype = pl.Boolean if isinstance(sample, bool) else pl.Float64
+    return [pl.Series(name, values, dtype=dtype, strict=False)]
+
+
+def _frame(topic: str, times: list[int], payloads: list[bytes], problems: list[str]
+           ) -> pl.DataFrame | None:
+    rows, ok = _decode_rows(topic, payloads, problems)
+    if not rows:
+        return None
+    t_ns = np.asarray(times, dtype=np.int64)[ok]
+    names = list(DESIGN_TOPICS.get(topic, ()))
+    names += [key for key in rows[0] if key not in names]
+    columns = [pl.Series("t", t_ns / 1e9, dtype=pl.Float64)]
+    for name in names:
+        columns += _columns(topic, name, [r.get(name) for r in rows], problems)
+    frame = pl.DataFrame(columns)
+    if t_ns.size > 1 and np.any(np.diff(t_ns) < 0):
+        frame = frame.sort("t", maintain_order=True)
+    return frame
+
+
+def _metadata(records: dict[str, dict[str, str]], problems: list[str]) -> dict[str, Any]:
+    record = records.get(METADATA_RECORD)
+    if record is None:
+        problems.append(f"metadata record {METADATA_RECORD!r} missing")
+        return {}
+    decoded: dict[str, Any] = {}
+    for key, text in record.items():
+        try:
+            decoded[key] = orjson.loads(text)
+        except orjson.JSONDecodeError:
+            decoded[key] = text
+            problems.append(f"metadata {METADATA_RECORD}[{key!r}] is not JSON; kept as text")
+    return decoded
+
+
+def read_trial(path: str | Path, topics: Iterable[str] | None = None) -> TrialLog:
+    """Read one trial's MCAP log into polars (see the module docstring).
+
+    topics: the topics to decode; default: DESIGN.md's seven. Missing ones are reported in
+    ``problems``.
+    """
+    path = Path(path)
+    wanted = set(DESIGN_TOPICS if topics is None else topics)
+    if not path.exists():
+        raise LogError(path, "no such file")
+    if not path.is_file():
+        raise LogError(path, "not a regular file")
+    try:
+        stream = open(path, "rb")
+    except OSError as exc:
+        raise LogError(path, f"cannot open: {exc.strerror or exc}") from None
+    problems: list[str] = []
+    with stream:
+        size = os.fstat(stream.fileno()).st_size
+        head = stream.read(len(MCAP_MAGIC))
+        if not head:
+            raise LogError(path, "empty file")
+        if head != MCAP_MAGIC:
+            raise LogError(path, "not an MCAP file (bad magic bytes)")
+        stream.seek(0)
+        complete = True
+        try:
+            try:
+                collected = _read_by_message_index(stream, size, wanted)
+            except Exception:  # noqa: BLE001 - the library's own indexed reader decides
+                stream.seek(0)
+                collected = _read_indexed(stream, size, wanted)
+        except Exception as indexed_error:  # noqa: BLE001 - any failure: read what survives
+            stream.seek(0)
+            collected, error, data_end = _read_sequential(stream, size, wanted)
+            complete = False
+            n = collected.seen
+            if error is None:
+                problems.append(f"index unreadable ({_describe(indexed_error)}); read "
+                                f"sequentially to the footer: {n} messages")
+            elif data_end:
+                problems.append(f"summary damaged after all {n} messages (data section "
+                                f"intact): {_describe(error)}")
+            elif isinstance(error, EndOfFile) or stream.tell() >= size:
+                problems.append(f"truncated after {n} messages: {_describe(error)}")
+            else:
+                problems.append(f"damaged after {n} messages, at byte {stream.tell()} of "
+                                f"{size}: {_describe(error)}")
+    frames: dict[str, pl.DataFrame] = {}
+    order = [t for t in DESIGN_TOPICS if t in wanted] + sorted(wanted - DESIGN_TOPICS.keys())
+    for topic in order:
+        if topic not in collected.times:
+            problems.append(f"topic {topic} missing")
+            continue
+        encoding = collected.encodings[topic]
+        if encoding != "json":
+            problems.append(f"topic {topic}: message encoding {encoding!r}, not json; skipped")
+            continue
+        frame = _frame(topic, collected.times[topic], collected.payloads[topic], problems)
+        if frame is not None:
+            frames[topic] = frame
+    return TrialLog(path=path, topics=frames, metadata=_metadata(collected.metadata, problems),
+                    complete=complete, problems=problems)

@@ -1,0 +1,198 @@
+"""The batch engine: specs and grids, determinism, resuming, and what the logs contain."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import polars as pl
+import pytest
+from mcap.reader import make_reader
+
+from analysis.logs import read_trial
+from trials.batch import read_index, run_batch
+from trials.params import TrialParams
+from trials.runner import run_trial, trial_is_complete, trial_paths
+from trials.spec import SpecError, load, parse
+
+SHORT = """
+[defaults]
+scene = "plate"
+approach_mm = 5.0
+press_mm = 2.0
+hold_s = 0.1
+
+[[grid]]
+controller = ["impedance_inner", "hybrid_impedance"]
+tilt_deg = [1.0, 3.0]
+"""
+DESIGN_TOPICS = {
+    "/joint_state": {"q0", "q1", "q2", "qd0", "qd1", "qd2", "tau0", "tau1", "tau2", "tau_friction0", "tau_friction1", "tau_friction2"},
+    "/ee": {"y", "z", "theta"},
+    "/ee_desired": {"y", "z", "theta"},
+    "/ee_reference": {"y", "z", "theta"},
+    "/wrench": {"fy", "fz", "mx"},
+    "/contact": {"fy", "fz", "mx", "in_contact", "max_penetration"},
+    "/selection": {"s0", "s1", "s2"},
+}
+
+
+def payloads(mcap_path: Path) -> list[tuple[str, int, bytes]]:
+    with open(mcap_path, "rb") as stream:
+        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(stream).iter_messages()]
+
+
+def run_payloads(rundir: Path) -> dict[str, list]:
+    return {p.stem: payloads(p) for p in sorted((rundir / "trials").glob("*.mcap"))}
+
+
+def test_the_paper_preset_covers_every_controller_clearance_and_tilt():
+    trials = load("paper").trials()
+    assert len(trials) == 56
+    peg = [t for t in trials if t.scene == "peg"]
+    assert {t.clearance_mm for t in peg} == {10.0, 1.0, 0.5, 0.01} and len(peg) == 28
+    plate = [t for t in trials if t.scene == "plate"]
+    assert len({t.tilt_deg for t in plate}) >= 4 and len(plate) == 28
+    assert trials[0].trial_id == "peg-c10mm-joint_pd-s0"
+    assert [t.trial_id for t in load("paper").trials()] == [t.trial_id for t in trials]
+    assert len({t.trial_id for t in trials}) == 56
+
+
+def test_extra_grid_axes_join_the_trial_id():
+    spec = parse(SHORT + 'friction = [true, false]\n')
+    ids = [t.trial_id for t in spec.trials()]
+    assert len(ids) == 8
+    assert "plate-t1deg-impedance_inner-s0-frictiontrue" in ids
+    assert "plate-t3deg-hybrid_impedance-s0-frictionfalse" in ids
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[defaults]\nclearence_mm = 1.0\n", "unknown field defaults.clearence_mm"),
+    ("[defaults]\nclearance_mm = -1.0\n", "clearance_mm must be > 0, got -1.0"),
+    ("[defaults]\nclearance_mm = 'wide'\n", "clearance_mm must be a float"),
+    ("[[grid]]\ncontroller = ['pid']\n", "controller must be one of"),
+    ("[[grid]]\ntilt_deg = []\n", "grid[0].tilt_deg must be a non-empty list"),
+    ("[gains.pid]\nkp = 1.0\n", "gains.pid: controller must be one of"),
+    ("[gains.hybrid_pf]\nkpff = 1.0\n[[grid]]\ncontroller = ['hybrid_pf']\n", "gains.kpff is not a gain"),
+    ("[defaults]\nscene = 'plate'\ntilt_deg = 60.0\n", "tilt_deg must be within"),
+    ("seeds = [1]\n", "unknown top-level field 'seeds'"),
+    ("[defaults\n", "not valid TOML"),
+    ("[[grid]]\nscene = ['plate']\nclearance_mm = [1.0, 2.0]\n", "share the id"),
+])
+def test_bad_specs_are_refused_with_one_line_naming_the_field(text, message):
+    with pytest.raises(SpecError, match=message.replace("[", r"\[").replace("]", r"\]")) as caught:
+        parse(text).validate()
+    assert "\n" not in str(caught.value)
+
+
+def test_the_same_trial_twice_gives_identical_messages(tmp_path):
+    params = TrialParams(scene="plate", controller="hybrid_pf", approach_mm=5.0, press_mm=2.0, hold_s=0.1)
+    for run in ("a", "b"):
+        assert run_trial(params, tmp_path / run)["status"] == "ok"
+    first, second = (payloads(trial_paths(tmp_path / run, params.trial_id)[0]) for run in ("a", "b"))
+    assert len(first) > 7000 and first == second
+
+
+def test_one_and_two_workers_give_the_same_results(tmp_path):
+    spec = parse(SHORT)
+    for workers in (1, 2):
+        summary = run_batch(spec, tmp_path / f"w{workers}", workers=workers)
+        assert (summary.ok, summary.failed) == (4, 0)
+    assert run_payloads(tmp_path / "w1") == run_payloads(tmp_path / "w2")
+    index = pl.read_parquet(tmp_path / "w2" / "index.parquet")
+    assert set(index["status"]) == {"ok"} and index.height == 4
+
+
+def test_every_design_topic_is_logged_with_its_fields(tmp_path):
+    params = TrialParams(scene="peg", controller="hybrid_impedance", speed_mps=0.04, hold_s=0.1)
+    run_trial(params, tmp_path)
+    log = read_trial(trial_paths(tmp_path, params.trial_id)[0])
+    assert log.complete
+    for topic, fields in DESIGN_TOPICS.items():
+        assert fields <= set(log.topics[topic].columns), topic
+        assert log.topics[topic].height == log.topics["/ee"].height
+    assert log.metadata["trial_id"] == params.trial_id
+    for key in ("params", "scene", "arm", "gains", "trajectory", "task", "software", "seed"):
+        assert key in log.metadata
+    assert log.metadata["arm"]["links"][0]["mass_kg"] > 0
+    assert log.topics["/contact"]["in_contact"].any()
+
+
+def test_a_truncated_log_is_not_counted_as_done(tmp_path):
+    spec = parse(SHORT)
+    run_batch(spec, tmp_path, workers=1)
+    victim = trial_paths(tmp_path, spec.trials()[0].trial_id)[0]
+    size = victim.stat().st_size
+    with open(victim, "r+b") as stream:
+        stream.truncate(size // 2)
+    assert not trial_is_complete(victim)
+    summary = run_batch(spec, tmp_path, workers=1)
+    assert (summary.skipped, summary.ok) == (3, 1)
+    assert trial_is_complete(victim) and victim.stat().st_size == size
+
+
+def test_a_batch_killed_half_way_resumes_to_the_same_result(tmp_path):
+    spec_path = tmp_path / "short.toml"
+    spec_path.write_text(SHORT)
+    run_batch(parse(SHORT), tmp_path / "whole", workers=1)
+    killed = tmp_path / "killed"
+    command = [sys.executable, "-m", "trials.cli", "run", str(spec_path), "--out", str(killed), "--workers", "1"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(read_index(killed) if (killed / "index.parquet").exists() else {}) < 2:
+        time.sleep(0.02)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    done_before = len(read_index(killed))
+    assert 2 <= done_before < 4, "the kill came too late to test resuming"
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert f"{done_before} already done" in result.stdout
+    assert not list((killed / "trials").glob("*.partial"))
+    assert run_payloads(killed) == run_payloads(tmp_path / "whole")
+
+
+def test_a_different_spec_is_refused_unless_forced(tmp_path):
+    run_batch(parse(SHORT), tmp_path, workers=1)
+    other = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
+    with pytest.raises(SpecError, match="holds a run of a different spec"):
+        run_batch(other, tmp_path, workers=1)
+    assert len(read_index(tmp_path)) == 4  # nothing lost
+    summary = run_batch(other, tmp_path, workers=1, force=True)
+    assert (summary.ok, summary.skipped) == (2, 0)
+
+
+def test_bad_command_lines_exit_2_with_one_line(tmp_path):
+    cli = [sys.executable, "-m", "trials.cli"]
+    for args, message in ((["run", "--out", str(tmp_path), "--workers", "0"], "--workers must be >= 1"),
+                          (["run", "missing.toml", "--out", str(tmp_path)], "no such file or preset"),
+                          (["trial", "--out", str(tmp_path), "--clearance-mm", "-2"], "clearance_mm must be > 0"),
+                          (["run"], "required: --out")):
+        result = subprocess.run(cli + args, capture_output=True, text=True, timeout=60)
+        assert result.returncode == 2, (args, result.stderr)
+        assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_two_trials_through_the_ray_executor(tmp_path):
+    pytest.importorskip("ray", reason="Ray is the optional executor: pip install 'forcelab[ray]'")
+    spec = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
+    summary = run_batch(spec, tmp_path / "ray", workers=2, executor="ray")
+    assert (summary.ok, summary.failed) == (2, 0)
+    run_batch(spec, tmp_path / "local", workers=1)
+    assert run_payloads(tmp_path / "ray") == run_payloads(tmp_path / "local")
+
+
+def test_rerun_verifies_a_produced_recording(tmp_path):
+    rerun = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+    if rerun is None:
+        pytest.skip("the rerun CLI (installed with rerun-sdk) is not on PATH")
+    params = TrialParams(scene="plate", controller="impedance", approach_mm=5.0, press_mm=2.0, hold_s=0.1)
+    run_trial(params, tmp_path)
+    result = subprocess.run([rerun, "rrd", "verify", str(trial_paths(tmp_path, params.trial_id)[1])],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr

@@ -1,0 +1,183 @@
+"""The Rerun sink of a trial recorder: the ``.rrd`` recording with its blueprint embedded.
+
+One ``rr.RecordingStream("forcelab", recording_id=<trial_id>)`` per trial. Geometry is logged
+once (static); per-tick values arrive as one ``send_columns`` call per entity per chunk of
+ticks (never ``rr.log`` per tick), so a long trial streams chunk by chunk. Timeline:
+``sim_time`` (duration, seconds of simulation).
+
+Entity paths (the same in every trial; world frame, SI units):
+
+| entity                            | archetype     | what                                         |
+|-----------------------------------|---------------|----------------------------------------------|
+| `scene`                           |               | origin of the 2D scene view                  |
+| `scene/world`                     | Transform3D   | static: (Y, Z) -> (Y, -Z), so Z is drawn up  |
+| `scene/world/environment/<name>`  | LineStrips2D  | static: each environment polygon, closed     |
+| `scene/world/arm`                 | LineStrips2D  | base -> joints -> flange -> TCP, per tick    |
+| `scene/world/tcp`                 | Points2D      | TCP actual, X_d, X_r (3 instances), per tick |
+| `scene/world/contact_force`       | Arrows2D      | contact force at the TCP, 2 mm per N         |
+| `plots/pose/{y,z,theta}`          | Scalars (3)   | actual, desired (X_d), reference (X_r)       |
+| `plots/force/{fy,fz,mx}`          | Scalars (2)   | sensor (/wrench), contact (/contact)         |
+| `plots/selection`                 | Scalars (3)   | diagonal of S: s_y, s_z, s_theta             |
+| `plots/contact/in_contact`        | Scalars (1)   | 1 in contact, 0 not                          |
+| `plots/contact/max_penetration`   | Scalars (1)   | deepest penetration [m]                      |
+| `plots/joints/tau`                | Scalars (3)   | commanded torques tau0..tau2 [N*m]           |
+| `plots/joints/tau_friction`       | Scalars (3)   | plant friction torques [N*m]                 |
+
+Rerun's 2D views draw +y downwards and ignore view coordinates (rerun-io/rerun#1387), hence the
+static reflection at ``scene/world``: everything under it is logged in true world (Y, Z).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+if TYPE_CHECKING:
+    from .recorder import TickBlock
+
+APPLICATION_ID = "forcelab"
+TIMELINE = "sim_time"
+ARROW_M_PER_N = 0.002
+
+SCENE = "scene"
+WORLD = "scene/world"
+ENVIRONMENT = "scene/world/environment"
+ARM = "scene/world/arm"
+TCP = "scene/world/tcp"
+CONTACT_FORCE = "scene/world/contact_force"
+POSE = {axis: f"plots/pose/{axis}" for axis in ("y", "z", "theta")}
+FORCE = {axis: f"plots/force/{axis}" for axis in ("fy", "fz", "mx")}
+SELECTION = "plots/selection"
+IN_CONTACT = "plots/contact/in_contact"
+PENETRATION = "plots/contact/max_penetration"
+TAU = "plots/joints/tau"
+TAU_FRICTION = "plots/joints/tau_friction"
+
+_ACTUAL, _DESIRED, _REFERENCE = (230, 120, 20), (40, 110, 220), (40, 170, 80)
+_SENSOR, _CONTACT = (200, 60, 160), (90, 90, 90)
+_JOINTS = ((220, 60, 60), (60, 160, 60), (60, 90, 220))
+_POSE_UNITS = {"y": "m", "z": "m", "theta": "rad"}
+_FORCE_UNITS = {"fy": "N", "fz": "N", "mx": "N*m"}
+
+
+def generate_blueprint() -> rrb.Blueprint:
+    """The default layout: the 2D scene, then pose, wrench and (selection, torques, contact)."""
+    pose = [rrb.TimeSeriesView(origin=POSE[a], name=f"{a} [{u}]: actual, X_d, X_r")
+            for a, u in _POSE_UNITS.items()]
+    force = [rrb.TimeSeriesView(origin=FORCE[a], name=f"{a} [{u}]: sensor, contact")
+             for a, u in _FORCE_UNITS.items()]
+    other = [
+        rrb.TimeSeriesView(name="selection S, in contact [1]",
+                           contents=[f"+ /{SELECTION}", f"+ /{IN_CONTACT}"]),
+        rrb.TimeSeriesView(origin="plots/joints", name="joint torques [N*m]"),
+        rrb.TimeSeriesView(origin=PENETRATION, name="max penetration [m]"),
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin=SCENE, name="scene (Y right, Z up) [m]"),
+            rrb.Vertical(*pose, name="pose"),
+            rrb.Vertical(*force, name="wrench"),
+            rrb.Vertical(*other, name="selection, torques, contact"),
+            column_shares=[3, 2, 2, 2],
+        ),
+        rrb.TimePanel(timeline=TIMELINE),
+        collapse_panels=False,
+    )
+
+
+class RerunSink:
+    """Writes one trial's ``.rrd`` at ``path`` (the recorder's ``.partial`` name)."""
+
+    def __init__(self, path: Path, trial_id: str,
+                 environment: Mapping[str, Sequence[Sequence[float]]], *,
+                 spawn: bool = False) -> None:
+        self.path = Path(path)
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
+        blueprint = generate_blueprint()
+        if spawn:
+            rr.spawn(connect=False)
+            self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(),
+                               default_blueprint=blueprint)
+        else:
+            self.rec.save(self.path, default_blueprint=blueprint)
+        self.rec.send_recording_name(trial_id)
+        self._log_static(environment)
+
+    def _log_static(self, environment: Mapping[str, Sequence[Sequence[float]]]) -> None:
+        log = self.rec.log
+        log(WORLD, rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]]), static=True)
+        for name, vertices in environment.items():
+            loop = [*map(tuple, vertices), tuple(vertices[0])]
+            log(f"{ENVIRONMENT}/{name}", rr.LineStrips2D([loop], colors=[(140, 140, 150)],
+                                                         radii=rr.Radius.ui_points(1.5)),
+                static=True)
+        log(ARM, rr.LineStrips2D.from_fields(colors=[_ACTUAL], radii=rr.Radius.ui_points(3.0)),
+            static=True)
+        log(TCP, rr.Points2D.from_fields(colors=[_ACTUAL, _DESIRED, _REFERENCE],
+                                         radii=rr.Radius.ui_points(3.0),
+                                         labels=["TCP", "X_d", "X_r"], show_labels=False),
+            static=True)
+        log(CONTACT_FORCE, rr.Arrows2D.from_fields(colors=[_CONTACT],
+                                                   radii=rr.Radius.ui_points(1.5)), static=True)
+        for axis in POSE.values():
+            log(axis, rr.SeriesLines(names=["actual", "desired X_d", "reference X_r"],
+                                     colors=[_ACTUAL, _DESIRED, _REFERENCE]), static=True)
+        for axis in FORCE.values():
+            log(axis, rr.SeriesLines(names=["sensor", "contact"], colors=[_SENSOR, _CONTACT]),
+                static=True)
+        log(SELECTION, rr.SeriesLines(names=["s_y", "s_z", "s_theta"], colors=list(_JOINTS)),
+            static=True)
+        log(IN_CONTACT, rr.SeriesLines(names=["in contact"], colors=[_CONTACT]), static=True)
+        log(PENETRATION, rr.SeriesLines(names=["max penetration"], colors=[_CONTACT]), static=True)
+        log(TAU, rr.SeriesLines(names=[f"tau{i}" for i in range(3)], colors=list(_JOINTS)),
+            static=True)
+        log(TAU_FRICTION, rr.SeriesLines(names=[f"tau_friction{i}" for i in range(3)],
+                                         colors=list(_JOINTS)), static=True)
+
+    def write_block(self, block: TickBlock) -> None:
+        """Send the block's ticks column-wise: one send_columns per entity."""
+        n = len(block.t)
+        send = self.rec.send_columns
+        index = [rr.TimeColumn(TIMELINE, duration=block.t)]
+
+        def series(entity: str, values: np.ndarray) -> None:
+            k = values.shape[1]
+            send(entity, indexes=index,
+                 columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition(np.full(n, k)))
+
+        for i, entity in enumerate(POSE.values()):
+            series(entity, np.column_stack((block.ee[:, i], block.ee_desired[:, i],
+                                            block.ee_reference[:, i])))
+        for i, entity in enumerate(FORCE.values()):
+            series(entity, np.column_stack((block.wrench[:, i], block.contact[:, i])))
+        series(SELECTION, block.selection)
+        series(IN_CONTACT, block.in_contact.astype(np.float64).reshape(n, 1))
+        series(PENETRATION, block.max_penetration.reshape(n, 1))
+        series(TAU, block.tau)
+        series(TAU_FRICTION, block.tau_friction)
+
+        tcp = np.stack((block.ee[:, :2], block.ee_desired[:, :2], block.ee_reference[:, :2]),
+                       axis=1)
+        send(TCP, indexes=index,
+             columns=rr.Points2D.columns(positions=tcp.reshape(-1, 2)).partition(np.full(n, 3)))
+        send(CONTACT_FORCE, indexes=index,
+             columns=rr.Arrows2D.columns(origins=block.ee[:, :2],
+                                         vectors=block.contact[:, :2] * ARROW_M_PER_N))
+        if block.joints_yz is not None:
+            arm_index = [rr.TimeColumn(TIMELINE, duration=block.t[block.joints_rows])]
+            send(ARM, indexes=arm_index, columns=rr.LineStrips2D.columns(strips=block.joints_yz))
+
+    def finish(self) -> None:
+        """Flush everything and close the file. ``flush()`` alone leaves the .rrd without its
+        footer ("Missing RRD footer" from ``rerun rrd verify``); ``disconnect()`` writes it."""
+        self.rec.flush()
+        self.rec.disconnect()
+
+    def close(self) -> None:
+        """Stop logging (abort); the caller deletes the file."""
+        self.rec.disconnect()

@@ -1,0 +1,133 @@
+"""Specs: a TOML file of defaults and grid axes, expanded into the list of trials it names.
+
+    name = "paper"                     # optional; description likewise
+    [defaults]                         # any TrialParams field
+    seed = 0
+    [gains.hybrid_pf]                  # gain overrides per controller id
+    kpf = 900.0
+    [[grid]]                           # each grid is the product of its axes; the spec is the
+    scene = ["peg"]                    # union of its grids, in the order written
+    controller = ["impedance", "hybrid_pf"]
+    clearance_mm = [1.0, 0.5]
+
+Every name is checked against the known fields and every trial is built once before anything runs,
+so a misspelt field or an impossible value stops the run with one line naming it. Trial ids are
+deterministic; axes beyond scene, controller, clearance, tilt and seed join the id as a label.
+"""
+
+from __future__ import annotations
+
+import itertools
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from controllers import CONTROLLERS
+
+from .params import FIELD_NAMES, TrialParams
+from .tasks import build
+
+TOP_LEVEL = ("name", "description", "defaults", "gains", "grid")
+ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
+PRESETS = ("paper",)
+
+
+class SpecError(ValueError):
+    """A spec that cannot be run; the message is one line naming the field and the value."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    description: str
+    defaults: dict
+    gains: dict
+    grids: tuple[dict, ...]
+    text: str  # the TOML as given, kept for the run directory
+
+    def trials(self) -> list[TrialParams]:
+        """The trials in deterministic order: grids in order, axes varied last-fastest."""
+        trials, seen = [], {}
+        for grid in self.grids:
+            axes = list(grid)
+            extra = [a for a in axes if a not in ID_AXES and len(grid[a]) > 1]
+            for values in itertools.product(*(grid[a] for a in axes)):
+                fields = {**self.defaults, **dict(zip(axes, values))}
+                controller = fields.get("controller", TrialParams.controller)
+                fields["gains"] = dict(self.gains.get(controller, {}))
+                fields["label"] = "-".join(f"{a}{_compact(fields[a])}" for a in extra)
+                try:
+                    params = TrialParams(**fields)
+                except ValueError as error:
+                    raise SpecError(f"spec: {error}") from None
+                if params.trial_id in seen:
+                    raise SpecError(f"spec: two trials share the id {params.trial_id!r}; vary a field that names it")
+                seen[params.trial_id] = params
+                trials.append(params)
+        return trials
+
+    def validate(self) -> list[TrialParams]:
+        """Expand and build every trial once (without running it)."""
+        trials = self.trials()
+        for params in trials:
+            try:
+                build(params)
+            except ValueError as error:
+                raise SpecError(f"spec: trial {params.trial_id}: {error}") from None
+        return trials
+
+    def canonical(self) -> dict:
+        """What makes two specs the same run: everything but the free-text name and description."""
+        return {"defaults": self.defaults, "gains": self.gains, "grids": [dict(g) for g in self.grids]}
+
+
+def _compact(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value).lower()
+
+
+def parse(text: str, source: str = "spec") -> Spec:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise SpecError(f"{source}: not valid TOML: {error}") from None
+    for key in data:
+        if key not in TOP_LEVEL:
+            raise SpecError(f"spec: unknown top-level field {key!r}; known: {', '.join(TOP_LEVEL)}")
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise SpecError(f"spec: defaults must be a table, got {defaults!r}")
+    for key in defaults:
+        if key not in FIELD_NAMES or key in ("gains", "label"):
+            raise SpecError(f"spec: unknown field defaults.{key}")
+    gains = data.get("gains", {})
+    if not isinstance(gains, dict) or any(not isinstance(v, dict) for v in gains.values()):
+        raise SpecError(f"spec: gains must be tables named after controllers, got {gains!r}")
+    for controller in gains:
+        if controller not in CONTROLLERS:
+            raise SpecError(f"spec: gains.{controller}: controller must be one of {', '.join(CONTROLLERS)}")
+    grids = data.get("grid", [{}])
+    if isinstance(grids, dict):
+        grids = [grids]
+    if not isinstance(grids, list) or not grids:
+        raise SpecError("spec: grid must be one or more [[grid]] tables")
+    for i, grid in enumerate(grids):
+        for axis, values in grid.items():
+            if axis not in FIELD_NAMES or axis in ("gains", "label"):
+                raise SpecError(f"spec: unknown field grid[{i}].{axis}")
+            if not isinstance(values, list) or not values:
+                raise SpecError(f"spec: grid[{i}].{axis} must be a non-empty list, got {values!r}")
+    return Spec(str(data.get("name", source)), str(data.get("description", "")), defaults, gains,
+                tuple(grids), text)
+
+
+def load(spec: str | None) -> Spec:
+    """A spec from a TOML path, or a bundled preset by name (None: the paper preset)."""
+    if spec is None or spec in PRESETS:
+        name = spec or "paper"
+        text = resources.files("trials.presets").joinpath(f"{name}.toml").read_text()
+        return parse(text, name)
+    path = Path(spec)
+    if not path.is_file():
+        raise SpecError(f"spec: no such file or preset {spec!r} (presets: {', '.join(PRESETS)})")
+    return parse(path.read_text(), str(path))

@@ -1,0 +1,98 @@
+"""From a trial's parameters to what each world needs: the true arm and scene for the plant, the
+believed model and task axes for the controller, and the desired trajectory as data.
+
+peg (section 3.2): the tool starts ``approach_mm`` before the bore's entry face, on a path
+``misalignment_mm`` off the bore axis in Z, and cruises along +Y at ``speed_mps`` to 0.5 mm short of
+the bottom. Y is position-controlled and Z force-controlled with F_d = 0 (comply laterally); theta
+is held. The hybrid switch starts on contact.
+plate (section 3.3): the plate, tilted by ``tilt_deg``, cruises along +Y onto the wall and its
+desired path continues ``press_mm`` past the face; Z is position-controlled, Y and theta force-
+controlled with F_d = (force_n, -, 0). The hybrid switch starts 5 mm before the wall.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+import controllers as C
+from controllers.model import ik
+from sim2d import ArmParams, JointFriction, Mount, PegScene, PhysicsParams, PlateScene, SensorParams, peg_tool, plate_tool
+from sim2d.sensor import JR3_RANGE
+
+from .params import TrialParams
+from .trajectory import cruise_distance, cruise_duration
+
+RAMP_S = 0.5
+BOTTOM_MARGIN_M = 0.0005
+PLATE_SWITCH_MARGIN_M = 0.005
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """Everything a trial needs, as plain data and small objects."""
+
+    params: TrialParams
+    arm: ArmParams
+    scene: PegScene | PlateScene
+    physics: PhysicsParams
+    sensor: SensorParams
+    model: C.ArmModel
+    task: C.Task
+    q0: np.ndarray
+    start: np.ndarray  # X_d at t = 0
+    end: np.ndarray  # X_d once the cruise is over
+    force: np.ndarray  # F_d once in contact
+    duration_s: float
+
+    def reference(self, t: float) -> C.Reference:
+        # plain floats: numpy's reductions (norm) may round differently with memory alignment,
+        # which would make a trial depend on the process it runs in
+        x0 = self.start.tolist()
+        delta = [b - a for a, b in zip(x0, self.end.tolist())]
+        distance = math.sqrt(sum(d * d for d in delta))
+        s, sd, sdd = cruise_distance(distance, self.params.speed_mps, RAMP_S, t)
+        u = [d / distance for d in delta]
+        zero = np.zeros(3)
+        return C.Reference(np.array([a + s * b for a, b in zip(x0, u)]), np.array([sd * b for b in u]),
+                           np.array([sdd * b for b in u]), self.force, zero, zero)
+
+
+def build(params: TrialParams) -> TrialSetup:
+    """Build (and so validate) every object of a trial; raises ValueError naming the bad field."""
+    mount = Mount() if params.env_stiffness_n_per_m == 0 else Mount(stiffness_n_per_m=params.env_stiffness_n_per_m)
+    scene_extra = {} if params.contact_mu < 0 else {"contact_mu": params.contact_mu}
+    if params.scene == "peg":
+        scene = PegScene(clearance_mm=params.clearance_mm, chamfer_mm=params.chamfer_mm, mount=mount, **scene_extra)
+        tool = peg_tool(scene.peg_diameter_mm)
+        z = scene.axis_z_m + params.misalignment_mm / 1000
+        start = np.array([scene.entry_y_m - params.approach_mm / 1000, z, 0.0])
+        end = np.array([scene.bottom_y_m - BOTTOM_MARGIN_M, z, 0.0])
+        force = np.zeros(3)
+        task = C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=None, sensor_range=JR3_RANGE)
+    else:
+        scene = PlateScene(tilt_deg=params.tilt_deg, mount=mount, **scene_extra)
+        tool = plate_tool()
+        tilt = math.radians(params.tilt_deg)
+        start = np.array([scene.wall_y_m - params.approach_mm / 1000, scene.wall_center_z_m, tilt])
+        end = np.array([scene.wall_y_m + params.press_mm / 1000, scene.wall_center_z_m, tilt])
+        force = np.array([params.force_n, 0.0, 0.0])
+        task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - PLATE_SWITCH_MARGIN_M,
+                      sensor_range=JR3_RANGE)
+    arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction))
+    model = C.with_model_error(C.ArmModel.from_arm_dict(dataclasses.asdict(arm)), mass_scale=params.model_mass_scale)
+    noise = params.sensor_noise_n
+    sensor = SensorParams(noise_std=(noise, noise, noise / 30), lowpass_hz=params.sensor_lowpass_hz)
+    physics = PhysicsParams(substeps=params.substeps)
+    C.make_controller(params.controller, model, task, physics.dt, params.gains)  # validates the gains
+    distance = float(np.linalg.norm(end - start))
+    duration = cruise_duration(distance, params.speed_mps, RAMP_S) + params.hold_s
+    return TrialSetup(params, arm, scene, physics, sensor, model, task, ik(model, start), start, end, force, duration)
+
+
+def make_controller(setup: TrialSetup) -> C.Controller:
+    return C.make_controller(setup.params.controller, setup.model, setup.task, setup.physics.dt, setup.params.gains)

@@ -1,0 +1,254 @@
+"""The MCAP topics of a trial log (DESIGN.md, "MCAP topics"): names, fields and JSON Schemas.
+
+Every topic is JSON-encoded (message encoding ``json``) and described by a JSON Schema
+(schema encoding ``jsonschema``). Log time = publish time = simulation time in nanoseconds.
+
+| topic           | schema                  | fields                                        |
+|-----------------|-------------------------|-----------------------------------------------|
+| `/joint_state`  | `forcelab.JointState`   | `q`, `qd`, `tau`, `tau_friction` (lists of 3) |
+| `/ee`           | `forcelab.PlanarPose`   | `y`, `z`, `theta`                             |
+| `/ee_desired`   | `forcelab.PlanarPose`   | `y`, `z`, `theta`                             |
+| `/ee_reference` | `forcelab.PlanarPose`   | `y`, `z`, `theta`                             |
+| `/wrench`       | `forcelab.PlanarWrench` | `fy`, `fz`, `mx`                              |
+| `/contact`      | `forcelab.Contact`      | `fy`, `fz`, `mx`, `in_contact`, `max_penetration` |
+| `/selection`    | `forcelab.Selection`    | `s` (list of 3)                               |
+| `/scene`        | `foxglove.SceneUpdate`  | Foxglove 3D-panel scene (environment, arm)    |
+
+JSON has no NaN or infinity: a non-finite number is written as ``null`` (orjson's rule).
+
+Foxglove frame mapping: forcelab's world plane (Y horizontal, Z up) is drawn in Foxglove's
+``world`` frame (x forward, y left, z up) at x = 0, i.e. a forcelab point (Y, Z) is the
+Foxglove point (x=0, y=Y, z=Z). Look at the scene along -x (from +x) to see Y to the left.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import orjson
+
+DRAFT = "https://json-schema.org/draft/2020-12/schema"
+
+JOINT_STATE = "/joint_state"
+EE = "/ee"
+EE_DESIRED = "/ee_desired"
+EE_REFERENCE = "/ee_reference"
+WRENCH = "/wrench"
+CONTACT = "/contact"
+SELECTION = "/selection"
+SCENE = "/scene"
+
+#: The DESIGN topics and their fields, in the order each message writes them.
+TOPIC_FIELDS: dict[str, tuple[str, ...]] = {
+    JOINT_STATE: ("q", "qd", "tau", "tau_friction"),
+    EE: ("y", "z", "theta"),
+    EE_DESIRED: ("y", "z", "theta"),
+    EE_REFERENCE: ("y", "z", "theta"),
+    WRENCH: ("fy", "fz", "mx"),
+    CONTACT: ("fy", "fz", "mx", "in_contact", "max_penetration"),
+    SELECTION: ("s",),
+}
+
+FOXGLOVE_FRAME = "world"
+
+
+def _number(description: str) -> dict[str, Any]:
+    return {"type": "number", "description": description}
+
+
+def _triple(description: str) -> dict[str, Any]:
+    return {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3,
+            "description": description}
+
+
+def _object(title: str, description: str, properties: dict[str, Any]) -> dict[str, Any]:
+    return {"$schema": DRAFT, "title": title, "description": description, "type": "object",
+            "properties": properties, "required": list(properties), "additionalProperties": False}
+
+
+_NULL_NOTE = " null if not finite."
+
+JOINT_STATE_SCHEMA = _object(
+    "forcelab.JointState",
+    "Joint state of the planar 3-link arm, joints 1..3 from the base; angles about +X.",
+    {
+        "q": _triple("Joint angles q1..q3 [rad]." + _NULL_NOTE),
+        "qd": _triple("Joint velocities [rad/s]." + _NULL_NOTE),
+        "tau": _triple("Joint torques commanded by the controller after saturation [N*m]."
+                       + _NULL_NOTE),
+        "tau_friction": _triple("Friction torque the plant applied on each joint (simulation "
+                                "truth; opposes the motion) [N*m]." + _NULL_NOTE),
+    },
+)
+
+PLANAR_POSE_SCHEMA = _object(
+    "forcelab.PlanarPose",
+    "Tool centre point pose X = (y, z, theta) in the world frame (Y horizontal, Z up). "
+    "/ee: the actual pose; /ee_desired: X_d, the original desired trajectory; "
+    "/ee_reference: X_r, the reference the controller tracks (= X_d where a law has none).",
+    {
+        "y": _number("Horizontal position Y [m]." + _NULL_NOTE),
+        "z": _number("Vertical position Z, up [m]." + _NULL_NOTE),
+        "theta": _number("Tool angle about +X [rad]." + _NULL_NOTE),
+    },
+)
+
+PLANAR_WRENCH_SCHEMA = _object(
+    "forcelab.PlanarWrench",
+    "Wrench in the plane as the wrist force/torque sensor reports it (noise, bias, low-pass, "
+    "saturation at the JR3 ranges).",
+    {
+        "fy": _number("Force along Y [N]." + _NULL_NOTE),
+        "fz": _number("Force along Z [N]." + _NULL_NOTE),
+        "mx": _number("Moment about X [N*m]." + _NULL_NOTE),
+    },
+)
+
+CONTACT_SCHEMA = _object(
+    "forcelab.Contact",
+    "True wrench the environment exerts on the tool (simulation truth), world frame, moment "
+    "about the tool centre point, with the contact state.",
+    {
+        "fy": _number("Contact force along Y [N]." + _NULL_NOTE),
+        "fz": _number("Contact force along Z [N]." + _NULL_NOTE),
+        "mx": _number("Contact moment about X, about the tool centre point [N*m]." + _NULL_NOTE),
+        "in_contact": {"type": "boolean", "description": "True while the tool touches the "
+                       "environment."},
+        "max_penetration": _number("Deepest penetration of the tool into the environment "
+                                   "this tick [m] (0 when not in contact)." + _NULL_NOTE),
+    },
+)
+
+SELECTION_SCHEMA = _object(
+    "forcelab.Selection",
+    "Diagonal of the hybrid controller's selection matrix S over (y, z, theta).",
+    {"s": _triple("1 = position-controlled, 0 = force-controlled, fractions while "
+                  "interpolating [1]." + _NULL_NOTE)},
+)
+
+#: Schema of each DESIGN topic (three topics share forcelab.PlanarPose).
+TOPIC_SCHEMAS: dict[str, dict[str, Any]] = {
+    JOINT_STATE: JOINT_STATE_SCHEMA,
+    EE: PLANAR_POSE_SCHEMA,
+    EE_DESIRED: PLANAR_POSE_SCHEMA,
+    EE_REFERENCE: PLANAR_POSE_SCHEMA,
+    WRENCH: PLANAR_WRENCH_SCHEMA,
+    CONTACT: CONTACT_SCHEMA,
+    SELECTION: SELECTION_SCHEMA,
+}
+
+
+# --- foxglove.SceneUpdate ------------------------------------------------------------------
+# Field names and titles follow the published Foxglove JSON Schemas (foxglove/schemas,
+# schemas/jsonschema/SceneUpdate.json). Foxglove recognises the message by its schema name;
+# this schema describes in full the parts forcelab fills (entities with line primitives) and
+# leaves the primitive kinds forcelab never sends as untyped object arrays.
+
+def _xyz(title: str, description: str, what: str) -> dict[str, Any]:
+    return {"title": title, "description": description, "type": "object",
+            "properties": {axis: _number(f"{axis} {what}") for axis in "xyz"}}
+
+
+def _time(title: str, description: str) -> dict[str, Any]:
+    return {"type": "object", "title": title, "description": description,
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0,
+                                                                 "maximum": 999_999_999}}}
+
+
+def _color(description: str) -> dict[str, Any]:
+    return {"title": "foxglove.Color", "description": description, "type": "object",
+            "properties": {c: _number(f"{name} value between 0 and 1") for c, name in
+                           (("r", "Red"), ("g", "Green"), ("b", "Blue"), ("a", "Alpha"))}}
+
+
+_POSE = {
+    "title": "foxglove.Pose", "description": "Origin of lines relative to reference frame",
+    "type": "object",
+    "properties": {
+        "position": _xyz("foxglove.Vector3", "Point denoting position in 3D space",
+                         "coordinate length"),
+        "orientation": {"title": "foxglove.Quaternion",
+                        "description": "Quaternion denoting orientation in 3D space",
+                        "type": "object",
+                        "properties": {c: _number(f"{c} value") for c in "xyzw"}},
+    },
+}
+
+_LINE_PRIMITIVE = {
+    "title": "foxglove.LinePrimitive",
+    "description": "A primitive representing a series of points connected by lines",
+    "type": "object",
+    "properties": {
+        "type": {"title": "foxglove.LineType", "description": "Drawing primitive to use for lines",
+                 "oneOf": [{"title": "LINE_STRIP", "const": 0}, {"title": "LINE_LOOP", "const": 1},
+                           {"title": "LINE_LIST", "const": 2}]},
+        "pose": _POSE,
+        "thickness": _number("Line thickness"),
+        "scale_invariant": {"type": "boolean", "description": "Whether `thickness` is in screen "
+                            "pixels (true) or world units (false)"},
+        "points": {"type": "array", "description": "Points along the line",
+                   "items": _xyz("foxglove.Point3", "A point representing a position in 3D "
+                                 "space", "coordinate position")},
+        "color": _color("Solid color to use for the whole line"),
+        "colors": {"type": "array", "items": _color("A color in RGBA format"),
+                   "description": "Per-point colors (empty: use `color`)"},
+        "indices": {"type": "array", "items": {"type": "integer", "minimum": 0},
+                    "description": "Indices into `points` (empty: no indexing)"},
+    },
+}
+
+
+def _unused(description: str) -> dict[str, Any]:
+    return {"type": "array", "items": {"type": "object"},
+            "description": description + " (always empty in forcelab logs)"}
+
+
+SCENE_UPDATE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.SceneUpdate",
+    "description": "An update to the entities displayed in a 3D scene",
+    "type": "object",
+    "properties": {
+        "deletions": {"type": "array", "description": "Scene entities to delete", "items": {
+            "title": "foxglove.SceneEntityDeletion",
+            "description": "Command to remove previously published entities", "type": "object",
+            "properties": {
+                "timestamp": _time("time", "Timestamp of the deletion"),
+                "type": {"title": "foxglove.SceneEntityDeletionType",
+                         "oneOf": [{"title": "MATCHING_ID", "const": 0},
+                                   {"title": "ALL", "const": 1}]},
+                "id": {"type": "string", "description": "Identifier which must match if "
+                       "`type` is `MATCHING_ID`."},
+            }}},
+        "entities": {"type": "array", "description": "Scene entities to add or replace", "items": {
+            "title": "foxglove.SceneEntity",
+            "description": "A visual element in a 3D scene", "type": "object",
+            "properties": {
+                "timestamp": _time("time", "Timestamp of the entity"),
+                "frame_id": {"type": "string", "description": "Frame of reference"},
+                "id": {"type": "string", "description": "Identifier for the entity; replaces "
+                       "any prior entity on the same topic with the same `id`"},
+                "lifetime": _time("duration", "Length of time after which the entity is "
+                                  "removed; zero: until replaced or deleted"),
+                "frame_locked": {"type": "boolean", "description": "Whether the entity follows "
+                                 "`frame_id` as it moves"},
+                "metadata": {"type": "array", "description": "Additional user-provided metadata",
+                             "items": {"title": "foxglove.KeyValuePair", "type": "object",
+                                       "properties": {"key": {"type": "string"},
+                                                      "value": {"type": "string"}}}},
+                "arrows": _unused("Arrow primitives"),
+                "cubes": _unused("Cube primitives"),
+                "spheres": _unused("Sphere primitives"),
+                "cylinders": _unused("Cylinder primitives"),
+                "lines": {"type": "array", "items": _LINE_PRIMITIVE,
+                          "description": "Line primitives"},
+                "triangles": _unused("Triangle list primitives"),
+                "texts": _unused("Text primitives"),
+                "models": _unused("Model primitives"),
+            }}},
+    },
+}
+
+
+def schema_bytes(schema: dict[str, Any]) -> bytes:
+    """The schema as stored in the MCAP Schema record (UTF-8 JSON)."""
+    return orjson.dumps(schema)
