@@ -11,12 +11,11 @@ batch goes on.
 from __future__ import annotations
 
 import dataclasses
+import math
 import platform
 import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-
-import numpy as np
 
 from sim2d import Plant
 
@@ -87,16 +86,19 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         recorder = TrialRecorder(mcap_path, rrd_path, trial_metadata(setup, controller.gains),
                                  {"environment": setup.scene.polygons()}, spawn=spawn)
     count = 0
-    y_limit = sum(link.length_m for link in setup.arm.links) + setup.arm.tool.length_m + 0.1
+    reach_limit = sum(link.length_m for link in setup.arm.links) + setup.arm.tool.length_m + 0.1
+    base_y, base_z = setup.arm.base_yz_m
 
     def on_tick(ref, command, observation) -> None:
         nonlocal count
         qd = observation.qd
-        if not (np.all(np.isfinite(observation.q)) and np.all(np.isfinite(qd))):
+        rates = qd.tolist()  # floats: these checks run every tick
+        if not math.isfinite(sum(observation.q.tolist()) + sum(rates)):
             raise TrialFailed(f"non-finite joint state at t = {observation.t:.3f} s")
-        if np.max(np.abs(qd)) > RUNAWAY_RAD_S:
+        if max(abs(r) for r in rates) > RUNAWAY_RAD_S:
             raise TrialFailed(f"runaway: a joint passed {RUNAWAY_RAD_S:g} rad/s at t = {observation.t:.3f} s")
-        if np.hypot(*(observation.ee[:2] - np.asarray(setup.arm.base_yz_m))) > y_limit:
+        tcp_y, tcp_z, _ = observation.ee.tolist()
+        if math.hypot(tcp_y - base_y, tcp_z - base_z) > reach_limit:
             raise TrialFailed(f"the tool left the workspace at t = {observation.t:.3f} s")
         if recorder is not None:
             recorder.append(Tick(

@@ -1,0 +1,64 @@
+"""Batch throughput on this machine, every figure from one run; prints ``name value unit`` lines.
+
+- ``trial_rtf``: simulated seconds per wall second for one peg trial with full logging;
+- ``logging_overhead_ratio``: that trial's wall time with MCAP + Rerun logging over the same trial
+  without (measured back to back, alternating, best of 3 each);
+- ``tick_us_full``: one control tick (plant + controller + logging), the mean over the logged trial;
+- ``speedup_2_workers``: an 8-trial batch on 1 worker over the same batch on 2 workers;
+- ``paper_grid_s``: the whole ``paper`` preset (56 trials) on all cores, wall seconds.
+Targets: tick_us_full <= 150, logging_overhead_ratio <= 1.3, speedup_2_workers >= 1.8,
+paper_grid_s <= 60. Run: ``python benchmarks/batch.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from trials.batch import run_batch
+from trials.params import TrialParams
+from trials.runner import run_trial
+from trials.spec import load, parse
+
+EIGHT = """
+[defaults]
+scene = "plate"
+[[grid]]
+controller = ["impedance_inner", "hybrid_impedance", "hybrid_pf", "impedance"]
+tilt_deg = [1.0, 3.0]
+"""
+
+
+def timed(function) -> float:
+    started = time.perf_counter()
+    function()
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    scratch = Path(tempfile.mkdtemp(prefix="forcelab-bench-"))
+    params = TrialParams(scene="peg", controller="impedance_inner", clearance_mm=0.5)
+    logged, bare, ticks = [], [], 0
+    for k in range(3):
+        row = {}
+        logged.append(timed(lambda: row.update(run_trial(params, scratch / f"logged{k}"))))
+        bare.append(timed(lambda: run_trial(params, None, record=False)))
+        ticks = row["ticks"]
+    sim_s = ticks * 1e-3
+    print(f"trial_rtf {sim_s / min(logged):.2f} sim_s/wall_s")
+    print(f"logging_overhead_ratio {min(logged) / min(bare):.3f} ratio")
+    print(f"tick_us_full {min(logged) / ticks * 1e6:.1f} us")
+    print(f"tick_us_unlogged {min(bare) / ticks * 1e6:.1f} us")
+    spec = parse(EIGHT)
+    one = timed(lambda: run_batch(spec, scratch / "one", workers=1))
+    two = timed(lambda: run_batch(spec, scratch / "two", workers=2))
+    print(f"speedup_2_workers {one / two:.2f} ratio")
+    paper = timed(lambda: run_batch(load("paper"), scratch / "paper", workers=os.cpu_count()))
+    print(f"paper_grid_s {paper:.1f} s")
+    print(f"cores {os.cpu_count()} count")
+
+
+if __name__ == "__main__":
+    main()
