@@ -135,7 +135,11 @@ def _run_local(todo, rundir, workers, address, spawn, record) -> None:
         for params in todo:
             record(run_trial(params, rundir, spawn=spawn))
         return
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=get_context("spawn"))
+    # forkserver: workers fork from a clean server that has the runner's imports loaded once (spawn
+    # re-imports rerun, pymunk and polars per worker; a plain fork would copy polars' thread pool)
+    context = get_context("forkserver")
+    context.set_forkserver_preload(["trials.runner"])
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context)
     try:
         pending = {pool.submit(_run_one, params, str(rundir), spawn) for params in todo}
         while pending:
