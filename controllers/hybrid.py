@@ -53,6 +53,12 @@ class _Hybrid(Controller):
         super().__init__(model, gains, task, dt)
         self._kpp, self._kdp = list(gains.kpp), list(gains.kdp)
 
+    def switched_position_law(self, state: ControllerState, t: float, d: Dynamics, x_rate, ref: Ref, f_e):
+        """(level, origin, diag S, a_T): the switch's progress and eq. 14's position acceleration."""
+        level, origin = switch_progress(state, t, d.x, f_e, self.task, self.gains)
+        s = selection_diagonal(level, self.gains.switch_steps, self.task.force_axes)
+        return level, origin, s, position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
+
 
 class HybridPF(_Hybrid):
     """eqs. 13-15, hybrid position/force control:
@@ -65,17 +71,15 @@ class HybridPF(_Hybrid):
     is the paper's objection to this law. C (m/N, rad/(N m)) is the assumed contact compliance that
     turns eq. 15's force dynamics into an acceleration; Kvf X' is active damping (see ``HybridGains``).
     F_e has the tool's inertia removed (``contact_wrench_from_sensor``): uncompensated, it closes a
-    positive loop through J^T F_e that ran the arm away in free space. Inputs: q, q', the sensor reading, X_d, F_d
-    and their rates. Outputs: torques (N m) and diag(S)."""
+    positive loop through J^T F_e that ran the arm away in free space. Inputs: q, q', the sensor
+    reading, X_d, F_d and their rates. Outputs: torques (N m) and diag(S)."""
 
     id = "hybrid_pf"
     default_gains = HybridGains()
 
     def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
         g = self.gains
-        level, origin = switch_progress(state, t, d.x, f_e, self.task, g)
-        s = selection_diagonal(level, g.switch_steps, self.task.force_axes)
-        a_t = position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
+        level, origin, s, a_t = self.switched_position_law(state, t, d, x_rate, ref, f_e)
         c, kv = g.force_compliance, g.kvf
         a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - kv[i] * x_rate[i]
                for i in range(3)]  # eq. 15
@@ -106,10 +110,8 @@ class HybridImpedance(_Hybrid):
 
     def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
         g = self.gains
-        level, origin = switch_progress(state, t, d.x, f_e, self.task, g)
-        s = selection_diagonal(level, g.switch_steps, self.task.force_axes)
+        level, origin, s, a_t = self.switched_position_law(state, t, d, x_rate, ref, f_e)
         kp, kd = self._kpp, self._kdp
-        a_t = position_acceleration(ref, d.x, x_rate, kp, kd)
         if level == 0:
             return computed_torque(d, a_t, f_e), ref.x, s, state
         x_r = d.x if state.x_r is None else state.x_r
