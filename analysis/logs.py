@@ -15,6 +15,11 @@
 - ``problems``: what was wrong, one sentence each (truncation, missing topics or fields,
   undecodable messages). Empty for a good log.
 
+Reading a whole file: the summary's chunk indexes and each chunk's message indexes locate the
+wanted topics' messages, which are cut out of each CRC-checked chunk with numpy (about 10x
+faster than the mcap library's record-by-record parse); anything unexpected falls back to the
+library's indexed reader, and a file without a usable summary to the sequential reader below.
+
 A file whose writer died (no footer), or that is cut or damaged, is read sequentially up to
 the damage: the messages of the chunks before it are kept, ``complete`` is False and
 ``problems`` says where reading stopped. A missing, empty or non-MCAP file raises ``LogError``.
@@ -125,6 +130,8 @@ def _read_by_message_index(stream: IO[bytes], size: int, wanted: set[str]) -> _C
         return out
     parts: dict[int, list[tuple[np.ndarray, list[bytes]]]] = {cid: [] for cid in channels}
     for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if not index.message_index_offsets:
+            raise ValueError("a chunk without message indexes")
         present = [cid for cid in channels if cid in index.message_index_offsets]
         if not present:
             continue
@@ -163,7 +170,11 @@ def _read_by_message_index(stream: IO[bytes], size: int, wanted: set[str]) -> _C
             log_times = _gather_u64(data, offsets + 15)
             payloads = [raw[a:b] for a, b in zip(starts.tolist(), ends.tolist())]
             parts[cid].append((log_times, payloads))
+    counts = summary.statistics.channel_message_counts if summary.statistics else {}
     for cid, chunks in parts.items():
+        found = sum(len(payloads) for _times, payloads in chunks)
+        if cid in counts and counts[cid] != found:
+            raise ValueError(f"channel {cid}: {found} messages indexed, statistics say {counts[cid]}")
         if not chunks:
             continue
         channel = channels[cid]
@@ -178,7 +189,7 @@ def _read_by_message_index(stream: IO[bytes], size: int, wanted: set[str]) -> _C
 
 
 def _read_indexed(stream: IO[bytes], size: int, wanted: set[str]) -> _Collected:
-    """Fast path: the summary's chunk index, messages in file order (``make_reader``'s
+    """Library path: the summary's chunk index, messages in file order (``make_reader``'s
     SeekingReader, with no record allowed to be larger than the file)."""
     out = _Collected()
     reader = SeekingReader(stream, validate_crcs=True, record_size_limit=size)

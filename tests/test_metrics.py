@@ -1,0 +1,453 @@
+"""Metrics, claims and report (analysis/) on synthetic trials with answers known by construction.
+
+The logs are written through the trials' own recorder (trials.recorder.TrialRecorder) with a
+``trial`` metadata record in the runner's format, so the loading path is tested with them:
+a peg trial (a reference step with overshoot, a lagging approach, a one-sample force spike, a
+short and a long contact gap), a plate trial (a 5-step selection switch at a known time with a
+force spike inside its window and a bigger one outside it, a tilt that aligns with one noisy
+sample), a noisy onset, a truncated log, a log missing topics, and a trial with no log at all.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import orjson
+import polars as pl
+import pytest
+from mcap.writer import Writer
+
+from analysis import claims as C
+from analysis import logs
+from analysis.metrics import (DESIGN_COLUMNS, METRICS, SCHEMA, RunDirError, analyse_trial,
+                              compute_metrics, frame_of)
+from analysis.report import main, write_report
+from trials.recorder import Tick, TrialRecorder, partial_path
+
+DT = 1e-3
+
+
+def metadata(trial_id: str, scene: str, controller: str, n: int, **extra) -> dict:
+    """A ``trial`` record in trials/runner.py's format (the keys analysis reads, and a few more)."""
+    if scene == "peg":
+        scene_record = {"kind": "peg", "clearance_mm": 0.5, "peg_diameter_mm": 30.0,
+                        "bore_diameter_mm": 30.5, "entry_y_m": 0.51, "axis_z_m": 0.3,
+                        "bottom_y_m": 0.5405, "depth_mm": 30.5, "chamfer_mm": 2.0,
+                        "polygons": {"bottom": [[0.5405, 0.2], [0.56, 0.2], [0.56, 0.4]]}}
+        trajectory = {"start": [0.50, 0.3, 0.0], "end": [0.54, 0.3, 0.0], "force": [0.0, 0.0, 0.0]}
+        task = {"force_axes": [False, True, False], "approach_axis": 0, "switch_start_m": None}
+    else:
+        scene_record = {"kind": "plate", "tilt_deg": 3.0, "wall_y_m": 0.65, "wall_center_z_m": 0.3,
+                        "polygons": {"wall": [[0.65, 0.1], [0.7, 0.1], [0.7, 0.5], [0.65, 0.5]]}}
+        trajectory = {"start": [0.63, 0.3, math.radians(3)], "end": [0.665, 0.3, math.radians(3)],
+                      "force": [10.0, 0.0, 0.0]}
+        task = {"force_axes": [True, False, True], "approach_axis": 0, "switch_start_m": 0.645}
+    trajectory["duration_s"] = n * DT
+    params = {"controller": controller, "scene": scene, "seed": 0, "clearance_mm": 0.5,
+              "tilt_deg": 3.0, "misalignment_mm": -14.0, "friction": True,
+              "sensor_noise_n": 0.3, "env_stiffness_n_per_m": 0.0, "model_mass_scale": 1.0,
+              "gains": {}, "label": ""}
+    return {"trial_id": trial_id, "params": params, "scene": scene_record,
+            "trajectory": trajectory, "task": task, "gains": {}, "arm": {}, "physics": {"dt": DT},
+            "sensor": {"range_": [100.0, 200.0, 7.0]}, "software": {"forcelab": "test"}, **extra}
+
+
+def blank(n: int) -> dict[str, np.ndarray]:
+    t = np.arange(n) * DT
+    sig = {name: np.zeros((n, 3)) for name in ("q", "qd", "tau", "tau_friction", "ee", "ee_desired",
+                                                "ee_reference", "wrench", "contact")}
+    sig["selection"] = np.ones((n, 3))
+    sig.update(t=t, in_contact=np.zeros(n, dtype=bool), max_penetration=np.zeros(n))
+    return sig
+
+
+def ticks(sig: dict[str, np.ndarray]) -> list[Tick]:
+    names = ("q", "qd", "tau", "tau_friction", "ee", "ee_desired", "ee_reference", "wrench",
+             "contact", "selection")
+    return [Tick(t=float(sig["t"][i]), in_contact=bool(sig["in_contact"][i]),
+                 max_penetration=float(sig["max_penetration"][i]),
+                 **{k: sig[k][i] for k in names}) for i in range(len(sig["t"]))]
+
+
+def record(path: Path, sig: dict, meta: dict, *, finish: bool = True, keep: int | None = None,
+           chunk: int = 500) -> Path:
+    """Write a log; ``finish=False`` leaves the ``.partial`` of a writer that died after ``keep``
+    ticks (its flushed chunks only), as a killed trial would."""
+    rec = TrialRecorder(path, None, meta, {"environment": meta["scene"]["polygons"]},
+                        chunk_ticks=chunk)
+    for tick in ticks(sig)[: keep or len(sig["t"])]:
+        rec.append(tick)
+    if finish:
+        rec.finish()
+        return path
+    kept = path.with_name(path.name + ".partial.keep")
+    shutil.copy(partial_path(path), kept)
+    rec.abort()
+    kept.rename(partial_path(path))
+    return partial_path(path)
+
+
+# --- the synthetic trials ------------------------------------------------------------------------
+
+PEG_N = 3000
+
+
+def peg_signals() -> dict[str, np.ndarray]:
+    """Peg: X_d along y from 0.50 at 0.02 m/s; free space with a (0.3, 0.4) mm error until contact
+    at t = 1.0 s; the tip at 0.530 m until 1.6 s, then at 0.5395 m (within 1 mm of the end, 0.54);
+    X_r steps up in z at contact with overshoot (+20 mm at 1.05 s) to +14 mm from 1.5 s; contact
+    force (fy, fz) = (-5, -3) N with a one-sample fz = +50 N at 1.2 s; contact gaps of 10 ms (a
+    loss) and 3 ms (chatter)."""
+    s = blank(PEG_N)
+    t = s["t"]
+    y_d = np.minimum(0.50 + 0.02 * t, 0.54)
+    s["ee_desired"][:, 0], s["ee_desired"][:, 1] = y_d, 0.3
+    ref_z = np.full(PEG_N, 0.3)
+    step = t >= 1.0
+    ref_z[step] = 0.314 + 0.006 * np.exp(-((t[step] - 1.05) / 0.02) ** 2)
+    ref_z[t >= 1.5] = 0.314
+    s["ee_reference"][:, 0], s["ee_reference"][:, 1] = y_d, ref_z
+    free = t < 1.0
+    s["ee"][:, 0] = np.where(free, y_d - 0.0003, np.where(t < 1.6, 0.530, 0.5395))
+    s["ee"][:, 1] = np.where(free, 0.3 + 0.0004, ref_z)
+    touching = t >= 1.0
+    touching[1300:1310] = False  # a 10 ms loss
+    touching[1400:1403] = False  # 3 ms: ignored
+    s["in_contact"] = touching
+    s["contact"][touching, 0] = -5.0
+    s["contact"][touching, 1] = -3.0
+    s["contact"][1200, 1] = 50.0
+    s["max_penetration"][touching] = 1e-6
+    s["max_penetration"][1700] = 2.5e-6
+    return s
+
+
+PLATE_N = 3000
+
+
+def plate_signals() -> dict[str, np.ndarray]:
+    """Plate: S on (y, theta) steps 1 -> 0.8 ... 0 every 0.1 s from t = 0.8 s (done at 1.2 s);
+    contact from 1.0 s with F_e,y = 10 N, a spike of 80 N at 1.45 s (in the switch window, which
+    ends 0.2 s after the later of its end, 1.2 s, and 0.5 s after its start: 1.5 s) and of 200 N
+    at 1.55 s (after it); theta from 3 deg at 1.0 s falling
+    3 deg/s, held at 0.09 deg from 1.97 s, with one 0.25 deg sample at 2.3 s; in the last 0.5 s
+    F_e,y alternates 11 / 9 N (error 1 N)."""
+    s = blank(PLATE_N)
+    t = s["t"]
+    s["ee_desired"][:, 0] = 0.63 + 0.01 * t
+    s["ee_desired"][:, 1] = 0.3
+    s["ee_desired"][:, 2] = math.radians(3)
+    s["ee_reference"][:] = s["ee_desired"]
+    s["ee"][:, 0] = np.where(t < 1.0, s["ee_desired"][:, 0] - 0.002, 0.65)
+    s["ee"][:, 1] = 0.3
+    theta_deg = np.where(t < 1.0, 3.0, np.maximum(3.0 - 3.0 * (t - 1.0), 0.09))
+    theta_deg[2300] = 0.25
+    s["ee"][:, 2] = np.radians(theta_deg)
+    for k, level in enumerate((0.8, 0.6, 0.4, 0.2, 0.0)):
+        s["selection"][800 + 100 * k:, 0] = level
+        s["selection"][800 + 100 * k:, 2] = level
+    touching = t >= 1.0
+    s["in_contact"] = touching
+    s["contact"][touching, 0] = -10.0
+    s["contact"][1450, 0] = -80.0
+    s["contact"][1550, 0] = -200.0
+    s["contact"][2500:, 0] = np.where(np.arange(500) % 2 == 0, -11.0, -9.0)
+    return s
+
+
+def onset_signals() -> dict[str, np.ndarray]:
+    """A noisy onset: single touching samples at 0.500 and 0.502 s, sustained contact from 1.0 s."""
+    s = blank(1500)
+    s["ee"][:, 0] = s["ee_desired"][:, 0] = 0.5 + 0.01 * s["t"]
+    s["in_contact"][[500, 502]] = True
+    s["in_contact"][1000:] = True
+    s["contact"][s["in_contact"], 0] = -1.0
+    return s
+
+
+@pytest.fixture(scope="module")
+def rundir(tmp_path_factory) -> Path:
+    """A run directory: peg, plate, noisy onset, a killed trial, a trial missing topics, an index
+    row with no log (failed), and a complete log no index row names."""
+    root = tmp_path_factory.mktemp("run")
+    trials = root / "trials"
+    trials.mkdir()
+    record(trials / "peg-a.mcap", peg_signals(), metadata("peg-a", "peg", "impedance_inner", PEG_N))
+    record(trials / "plate-a.mcap", plate_signals(),
+           metadata("plate-a", "plate", "hybrid_pf", PLATE_N))
+    record(trials / "onset.mcap", onset_signals(), metadata("onset", "peg", "implicit", 1500))
+    record(trials / "killed.mcap", peg_signals(), metadata("killed", "peg", "impedance", PEG_N),
+           finish=False, keep=1700)  # 1500 ticks on disk (3 chunks), 200 lost
+    record(trials / "extra.mcap", onset_signals(), metadata("extra", "peg", "implicit", 1500))
+    # a log with /ee only (another robot's recording, say) and the trial record
+    with open(trials / "bare.mcap", "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        meta = metadata("bare", "peg", "joint_pd", 100)
+        writer.add_metadata("trial", {k: orjson.dumps(v).decode() for k, v in meta.items()})
+        schema = writer.register_schema("p", "jsonschema", b'{"type":"object"}')
+        channel = writer.register_channel("/ee", "json", schema)
+        for k in range(100):
+            writer.add_message(channel, k * 1_000_000,
+                               orjson.dumps({"y": 0.5, "z": 0.3, "theta": 0.0}), k * 1_000_000)
+        writer.finish()
+    index = [{"trial_id": i, "status": "ok", "error": "", "controller": c, "scene": sc,
+              "seed": 0, "clearance_mm": 0.5, "tilt_deg": 3.0, "label": "", "wall_s": 1.0,
+              "sim_s": 3.0}
+             for i, c, sc in (("peg-a", "impedance_inner", "peg"), ("plate-a", "hybrid_pf", "plate"),
+                              ("onset", "implicit", "peg"), ("bare", "joint_pd", "peg"))]
+    index.append({"trial_id": "lost", "status": "failed", "error": "runaway at t = 0.1 s",
+                  "controller": "hybrid_pf_abrupt", "scene": "plate", "seed": 0,
+                  "clearance_mm": 0.5, "tilt_deg": 3.0, "label": "", "wall_s": 0.1, "sim_s": 0.1})
+    pl.DataFrame(index).write_parquet(root / "index.parquet")
+    (root / "spec.toml").write_text('name = "synthetic"\n')
+    return root
+
+
+@pytest.fixture(scope="module")
+def metrics(rundir) -> pl.DataFrame:
+    return compute_metrics(rundir, use_cache=False)
+
+
+def row(metrics: pl.DataFrame, trial: str) -> dict:
+    return metrics.filter(pl.col("trial_id") == trial).row(0, named=True)
+
+
+# --- every metric against its known answer ---------------------------------------------------------
+
+def test_peg_metrics_match_their_construction(metrics):
+    r = row(metrics, "peg-a")
+    assert (r["controller"], r["scene"], r["clearance_mm"], r["tilt_deg"], r["seed"]) == (
+        "impedance_inner", "peg", 0.5, None, 0)
+    assert r["status"] == "ok" and r["log"] == "complete" and r["problems"] == ""
+    assert r["contact_onset_s"] == pytest.approx(1.0)
+    assert r["insertion_time_s"] == pytest.approx(0.6)  # 1.6 s at depth - 1.0 s onset
+    assert r["peak_contact_force_n"] == pytest.approx(math.hypot(5.0, 50.0))  # the spike
+    assert r["reference_shift_z_m"] == pytest.approx(0.014)  # after the overshoot, not its peak
+    assert r["switch_time_s"] is None and r["switch_transient_n"] is None  # no switch
+    assert r["steady_force_error_n"] == pytest.approx(3.0)  # |F_e,z - 0|, F_e = -contact
+    assert r["max_penetration_m"] == pytest.approx(2.5e-6)
+    assert r["tracking_rmse_m"] == pytest.approx(0.0005)  # hypot(0.3, 0.4) mm before contact
+    assert r["alignment_time_s"] is None and r["final_tilt_deg"] is None  # plate only
+    assert r["contact_losses"] == 1  # the 10 ms gap; the 3 ms one is chatter
+    assert r["success"] is True  # full depth at the end, peak within the sensor's range
+    assert r["unavailable"] == ""
+
+
+def test_plate_metrics_match_their_construction(metrics):
+    r = row(metrics, "plate-a")
+    assert (r["scene"], r["clearance_mm"], r["tilt_deg"]) == ("plate", None, 3.0)
+    assert r["contact_onset_s"] == pytest.approx(1.0)
+    assert r["switch_time_s"] == pytest.approx(0.8)
+    assert r["switch_transient_n"] == pytest.approx(80.0)  # window 0.8 .. max(1.2, 1.3) + 0.2 s
+    assert r["peak_contact_force_n"] == pytest.approx(200.0)  # the spike after the window
+    assert r["steady_force_error_n"] == pytest.approx(1.0)  # |11 - 10|, |9 - 10|
+    assert r["final_tilt_deg"] == pytest.approx(0.09)
+    assert r["alignment_time_s"] == pytest.approx(1.301)  # for good: after the 2.3 s blip
+    assert r["tracking_rmse_m"] == pytest.approx(0.002)
+    assert r["insertion_time_s"] is None and r["reference_shift_z_m"] == pytest.approx(0.0)
+    assert r["contact_losses"] == 0 and r["success"] is True
+
+
+def test_a_noisy_onset_is_the_first_touch_and_one_loss(metrics):
+    r = row(metrics, "onset")
+    assert r["contact_onset_s"] == pytest.approx(0.5)
+    assert r["contact_losses"] == 1  # 0.503 .. 1.0 s; the 1 ms gap at 0.501 s is ignored
+    assert r["tracking_rmse_m"] == pytest.approx(0.0)
+    assert r["insertion_time_s"] is None  # never at depth
+    assert r["success"] is False  # not at depth
+
+
+def test_a_killed_trial_gives_what_its_log_holds(metrics):
+    r = row(metrics, "killed")
+    assert r["status"] == "partial" and r["log"] == "partial" and r["log_file"].endswith(".partial")
+    assert "truncated after" in r["problems"]
+    assert r["contact_onset_s"] == pytest.approx(1.0)
+    assert r["peak_contact_force_n"] == pytest.approx(math.hypot(5.0, 50.0))
+    assert r["contact_losses"] == 1
+    for name in ("success", "insertion_time_s", "reference_shift_z_m", "steady_force_error_n"):
+        assert r[name] is None, name
+        assert f"{name}:" in r["unavailable"]  # null with a reason, not "does not apply"
+    assert "before the trial's end" in r["unavailable"]
+
+
+def test_missing_topics_and_logs_give_nulls_with_reasons(metrics):
+    bare = row(metrics, "bare")
+    assert bare["log"] == "complete" and bare["controller"] == "joint_pd"
+    assert bare["peak_contact_force_n"] is None
+    assert "peak_contact_force_n: topic /contact missing from the log" in bare["unavailable"]
+    lost = row(metrics, "lost")
+    assert (lost["status"], lost["log"], lost["error"]) == ("failed", "missing",
+                                                            "runaway at t = 0.1 s")
+    assert lost["controller"] == "hybrid_pf_abrupt" and lost["success"] is False
+    assert lost["tilt_deg"] == 3.0 and lost["clearance_mm"] is None
+    assert row(metrics, "extra")["status"] == "unindexed"
+
+
+def test_metrics_parquet_has_every_design_column_with_its_dtype(rundir, metrics):
+    saved = pl.read_parquet(rundir / "metrics.parquet")
+    assert tuple(saved.columns[: len(DESIGN_COLUMNS)]) == DESIGN_COLUMNS
+    assert saved.height == 7 and saved.equals(metrics)
+    expected = {"trial_id": pl.String, "status": pl.String, "success": pl.Boolean,
+                "seed": pl.Int64, "contact_losses": pl.Int64, "clearance_mm": pl.Float64}
+    for name in DESIGN_COLUMNS:
+        assert saved.schema[name] == expected.get(name, SCHEMA[name]), name
+        if name.endswith(("_s", "_n", "_m", "_deg", "_mm")):
+            assert saved.schema[name] == pl.Float64, name
+    assert all(METRICS[name].definition and METRICS[name].function.__doc__ for name in METRICS)
+
+
+def test_unchanged_logs_reuse_rows_and_a_changed_log_is_recomputed(rundir, metrics):
+    again = compute_metrics(rundir)
+    assert again.equals(metrics)
+    shutil.copy(rundir / "trials" / "onset.mcap", rundir / "trials" / "extra.mcap")
+    refreshed = compute_metrics(rundir)  # same content, new mtime: recomputed, same values
+    assert row(refreshed, "extra")["cache_key"] != row(metrics, "extra")["cache_key"]
+    assert row(refreshed, "extra")["contact_onset_s"] == row(metrics, "extra")["contact_onset_s"]
+
+
+def test_the_fast_reader_matches_the_mcap_library(rundir):
+    path = rundir / "trials" / "plate-a.mcap"
+    wanted = {"/ee", "/contact", "/selection"}
+    with open(path, "rb") as f:
+        size = path.stat().st_size
+        fast = logs._read_by_message_index(f, size, wanted)
+        f.seek(0)
+        slow = logs._read_indexed(f, size, wanted)
+    assert fast.times == slow.times and fast.payloads == slow.payloads
+    assert fast.metadata == slow.metadata
+
+
+def test_analyse_trial_tolerates_an_unreadable_file(tmp_path):
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file")
+    r = analyse_trial("junk", str(tmp_path / "junk.mcap"), None)
+    assert r["log"] == "unreadable" and "bad magic" in r["problems"]
+    assert r["peak_contact_force_n"] is None and r["status"] == "unindexed"
+
+
+# --- claims: verdicts by their stated rules ------------------------------------------------------
+
+def table_of(rows: list[dict]) -> pl.DataFrame:
+    base = {"scene": "peg", "seed": 0, "status": "ok", "label": "", "friction": True,
+            "sensor_noise_n": 0.3, "log": "complete"}
+    return frame_of([{**base, "trial_id": f"t{i}", **r} for i, r in enumerate(rows)])
+
+
+def verdict(frame: pl.DataFrame, key: str) -> dict:
+    return C.claims_table(frame).filter(pl.col("key") == key).row(0, named=True)
+
+
+def peg_pairs(values_a, values_b, metric, a="implicit", b="impedance_inner", **other):
+    rows = []
+    for c, (va, vb) in zip((10.0, 1.0, 0.5, 0.01), zip(values_a, values_b)):
+        rows.append({"controller": a, "clearance_mm": c, metric: va, **other})
+        rows.append({"controller": b, "clearance_mm": c, metric: vb, **other})
+    return rows
+
+
+@pytest.mark.parametrize("implicit, expected", [
+    ((30, 30, 30, 30), C.REPRODUCED),
+    ((30, 30, 21, 21), C.PARTLY),  # 21 vs 20 is not "larger" (> 10 %)
+    ((30, 20, 20, 20), C.NOT_REPRODUCED),
+])
+def test_a_comparison_claim_counts_the_comparisons_that_hold(implicit, expected):
+    rows = peg_pairs(implicit, (20, 20, 20, 20), "peak_contact_force_n")
+    for r in rows:
+        r["steady_force_error_n"] = r["peak_contact_force_n"]
+    assert verdict(table_of(rows), "implicit_vs_impedance")["verdict"] == expected
+
+
+@pytest.mark.parametrize("shift_m, expected", [(0.0135, C.REPRODUCED), (0.011, C.PARTLY),
+                                              (0.005, C.NOT_REPRODUCED)])
+def test_an_about_claim_is_judged_on_the_median_against_the_paper(shift_m, expected):
+    rows = [{"controller": "impedance_inner", "clearance_mm": c, "reference_shift_z_m": shift_m}
+            for c in (10.0, 1.0, 0.5)]
+    result = verdict(table_of(rows), "reference_shift_1p4cm")
+    assert result["verdict"] == expected
+    assert "Stated condition, not evidence" in result["note"]
+
+
+def test_claims_without_data_are_not_tested_and_every_claim_has_a_row():
+    table = C.claims_table(table_of([{"controller": "joint_pd", "clearance_mm": 0.5}]))
+    assert table["key"].to_list() == [c.key for c in C.CLAIMS] and table.height >= 12
+    assert set(table["verdict"]) == {C.NOT_TESTED}
+    assert "Stated condition" in verdict(table_of([]), "contact_at_2s")["note"]
+
+
+def test_variant_trials_do_not_count_as_nominal_but_feed_the_friction_claims():
+    rows = [{"controller": "impedance", "clearance_mm": 0.5, "tracking_rmse_m": 0.05},
+            {"controller": "impedance", "clearance_mm": 0.5, "tracking_rmse_m": 0.001,
+             "friction": False, "label": "nofric"},
+            {"controller": "impedance_inner", "clearance_mm": 0.5, "tracking_rmse_m": 0.0004},
+            {"controller": "impedance_inner", "clearance_mm": 0.5, "tracking_rmse_m": 0.0003,
+             "friction": False, "label": "nofric"}]
+    frame = table_of(rows)
+    assert verdict(frame, "friction_degrades_impedance")["verdict"] == C.REPRODUCED
+    nullifies = verdict(frame, "inner_loop_nullifies_friction")
+    assert nullifies["verdict"] == C.REPRODUCED and len(nullifies["details"]) == 2
+    assert verdict(frame, "free_space_tracking")["measured"].startswith("RMSE < 1 mm in 1/1")
+
+
+# --- the report --------------------------------------------------------------------------------------
+
+def test_report_references_only_files_that_exist(rundir, metrics, capsys):
+    assert main(str(rundir)) == 0
+    out = capsys.readouterr().out
+    assert "7 trials analysed" in out and "1 failed" in out
+    report = rundir / "report"
+    page = (report / "index.html").read_text()
+    refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
+    assert refs and all((report / ref).is_file() for ref in refs)
+    assert "fig_peg_time_series.png" in refs and "fig_plate_time_series.png" in refs
+    md = (report / "report.md").read_text()
+    page = html.unescape(page)
+    for text in ("Claims of the paper", "Metric definitions", "What is missing", "Provenance",
+                 "runaway at t = 0.1 s", "killed", 'name = "synthetic"'):
+        assert text in page and text in md, text
+    for name in METRICS:
+        assert name in md
+    assert all(f"{c.section} " in md for c in C.CLAIMS)
+
+
+def test_write_report_reads_the_saved_metrics(rundir, metrics):
+    written = write_report(rundir)
+    assert written["html"].is_file() and written["markdown"].is_file()
+    assert all(path.is_file() for path in written["figures"])
+
+
+def test_a_missing_or_empty_rundir_is_one_line_and_status_2(tmp_path, capsys):
+    assert main(str(tmp_path / "absent")) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("forcelab report: no such run directory") and err.count("\n") == 1
+    assert main(str(tmp_path)) == 2
+    assert "neither index.parquet nor trial logs" in capsys.readouterr().err
+    with pytest.raises(RunDirError):
+        compute_metrics(tmp_path)
+
+
+def test_end_to_end_on_a_small_real_grid(tmp_path):
+    """Real trials (two controllers x two clearances, a fast approach) -> metrics -> report."""
+    from trials.batch import run_batch
+    from trials.spec import parse
+
+    spec = parse('name = "e2e"\n[defaults]\nspeed_mps = 0.05\nhold_s = 0.2\n[[grid]]\n'
+                 'scene = ["peg"]\ncontroller = ["impedance_inner", "hybrid_impedance"]\n'
+                 'clearance_mm = [1.0, 0.5]\n', "e2e")
+    run = tmp_path / "run"
+    run_batch(spec, run, workers=1)
+    assert main(str(run)) == 0
+    saved = pl.read_parquet(run / "metrics.parquet")
+    assert saved.height == 4 and tuple(saved.columns[: len(DESIGN_COLUMNS)]) == DESIGN_COLUMNS
+    assert {name: saved.schema[name] for name in DESIGN_COLUMNS} == {
+        name: SCHEMA[name] for name in DESIGN_COLUMNS}
+    assert set(saved["log"]) == {"complete"} and saved["contact_onset_s"].null_count() == 0
+    claims = C.claims_table(saved)
+    assert claims.height == len(C.CLAIMS)
+    page = (run / "report" / "index.html").read_text()
+    refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
+    assert refs and all((run / "report" / ref).is_file() for ref in refs)
