@@ -5,10 +5,9 @@ the task's ``force_axes`` choose which applies where ("Kpx reduced in respect of
 Damping is critical (zeta = 1) where a law has a mass: B = 2 sqrt(K M). Joint-space damping uses the
 diagonal of M(q) at the peg task's pose, (1.99, 0.72, 0.017) kg m^2. Cartesian position loops
 (the inner loop of eq. 12, eq. 14) have per-axis bandwidths of 20, 20 and 40 Hz: an acceleration
-loop leaves a stiction dead band of about tau_c / (I omega^2) per joint, and the wrist's 0.5 N m of
-Coulomb friction on its 0.017 kg m^2 needs 40 Hz to stay below 1 mrad (measured with friction on
-along a 0.18 m free-space path: 0.5 mm RMS at these gains, 1.4 mm at 12/12/25 Hz). The fastest
-loop is at omega dt = 0.25 at the 1 kHz control rate.
+loop leaves a stiction dead band of about tau_c / (I omega^2) per joint, which the light wrist
+makes the largest (measured with a 0.5 N m wrist friction along a 0.18 m free-space path: 0.5 mm
+RMS at these gains, 1.4 mm at 12/12/25 Hz). The fastest loop is at omega dt = 0.25 at 1 kHz.
 
 ``with_overrides(gains, {"name": value})`` refuses unknown names and ill-typed values, so a
 misspelt gain in a spec is an error, not a silently ignored default.

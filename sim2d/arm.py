@@ -5,8 +5,11 @@ Y-Z plane (section 3.1). The paper gives no link dimensions, so the defaults bel
 quoted: the proportions of a small industrial arm (upper arm, forearm, wrist) sized so that the peg
 and plate tasks sit mid-workspace, with masses of hollow aluminium links carrying their motors and
 inertias of uniform rods about their centres of mass (m l^2 / 12). Friction defaults are of the order
-of a harmonic-drive joint's output-side friction (a few N m Coulomb), large enough that ignoring it
-visibly corrupts a model-based force law, which is the paper's argument for the inner position loop.
+of a harmonic-drive joint's output-side friction (a few N m Coulomb on the big joints), large enough
+that ignoring it visibly corrupts a model-based force law, which is the paper's argument for the
+inner position loop. The plant models no reflected rotor inertia, so each joint's Coulomb level is
+kept in proportion to the inertia it moves (1-3 rad/s^2 of deceleration): a wrist at 0.5 N m on its
+0.017 kg m^2 (30 rad/s^2) drove model-based impedance control into a +-63 mm stick-slip cycle.
 
 Frames: world Y horizontal, Z up, gravity -Z. Each link's local frame has its origin at its proximal
 joint and its x axis along the link; body angles are about +X (counter-clockwise seen with Y right,
@@ -125,8 +128,8 @@ class JointFriction:
     """Per-joint friction of the plant: Coulomb with true stiction (a joint at rest stays at rest
     while the torque on it is below ``coulomb_nm``) plus viscous ``viscous_nms * qd``."""
 
-    coulomb_nm: tuple[float, float, float] = (2.0, 1.5, 0.5)
-    viscous_nms: tuple[float, float, float] = (1.0, 0.6, 0.2)
+    coulomb_nm: tuple[float, float, float] = (2.0, 1.5, 0.05)
+    viscous_nms: tuple[float, float, float] = (1.0, 0.6, 0.02)
     enabled: bool = True
 
     def __post_init__(self) -> None:
