@@ -5,7 +5,7 @@
   without (measured back to back, alternating, best of 3 each);
 - ``tick_us_full``: one control tick (plant + controller + logging), the mean over the logged trial;
 - ``speedup_2_workers``: an 8-trial batch on 1 worker over the same batch on 2 workers;
-- ``paper_grid_s``: the whole ``paper`` preset (56 trials) on all cores, wall seconds.
+- ``paper_grid_s``: the whole ``paper`` preset (64 trials) on all cores, wall seconds.
 Targets: tick_us_full <= 150, logging_overhead_ratio <= 1.3, speedup_2_workers >= 1.8,
 paper_grid_s <= 60. Run: ``python benchmarks/batch.py``.
 """

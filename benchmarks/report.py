@@ -11,7 +11,7 @@
   DESIGN topics), messages decoded per second; ``mcap_read_metric_topics_msgs_per_s`` the same
   for the five topics the metrics read.
 
-Target: report_paper_s <= 15 on this 2-core machine for the paper run (56 trials of 5-7 s at
+Target: report_paper_s <= 15 on this 2-core machine for the paper run (64 trials of 5-7 s at
 1 kHz). Run: ``python benchmarks/report.py RUNDIR`` (it rewrites RUNDIR/metrics.parquet and
 RUNDIR/report/).
 """

@@ -53,14 +53,16 @@ def run_payloads(rundir: Path) -> dict[str, list]:
 
 def test_the_paper_preset_covers_every_controller_clearance_and_tilt():
     trials = load("paper").trials()
-    assert len(trials) == 56
-    peg = [t for t in trials if t.scene == "peg"]
+    assert len(trials) == 64
+    peg = [t for t in trials if t.scene == "peg" and t.friction]
     assert {t.clearance_mm for t in peg} == {10.0, 1.0, 0.5, 0.01} and len(peg) == 28
+    assert {t.controller for t in trials if not t.friction} == {"impedance", "impedance_inner"}
+    assert "peg-c0.5mm-impedance-s0-frictionfalse" in {t.trial_id for t in trials}
     plate = [t for t in trials if t.scene == "plate"]
     assert len({t.tilt_deg for t in plate}) >= 4 and len(plate) == 28
     assert trials[0].trial_id == "peg-c10mm-joint_pd-s0"
     assert [t.trial_id for t in load("paper").trials()] == [t.trial_id for t in trials]
-    assert len({t.trial_id for t in trials}) == 56
+    assert len({t.trial_id for t in trials}) == 64
 
 
 def test_extra_grid_axes_join_the_trial_id():

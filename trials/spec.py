@@ -12,7 +12,8 @@
 
 Every name is checked against the known fields and every trial is built once before anything runs,
 so a misspelt field or an impossible value stops the run with one line naming it. Trial ids are
-deterministic; axes beyond scene, controller, clearance, tilt and seed join the id as a label.
+deterministic; grid axes beyond scene, controller, clearance, tilt and seed join the id as a label
+(even with one value: a grid of friction = [false] must not collide with the defaults' trials).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from .tasks import build
 
 TOP_LEVEL = ("name", "description", "defaults", "gains", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
-PRESETS = ("paper",)
+PRESETS = ("paper", "robustness", "sensitivity")
 
 
 class SpecError(ValueError):
@@ -51,7 +52,7 @@ class Spec:
         trials, seen = [], {}
         for grid in self.grids:
             axes = list(grid)
-            extra = [a for a in axes if a not in ID_AXES and len(grid[a]) > 1]
+            extra = [a for a in axes if a not in ID_AXES]
             for values in itertools.product(*(grid[a] for a in axes)):
                 fields = {**self.defaults, **dict(zip(axes, values))}
                 controller = fields.get("controller", TrialParams.controller)
@@ -77,6 +78,28 @@ class Spec:
                 raise SpecError(f"spec: trial {params.trial_id}: {error}") from None
         return trials
 
+    def scaled(self, n: int) -> "Spec":
+        """The same study made n times denser in seeds: every grid's seed axis (or, for a grid
+        without one, the defaults' seed, else 0) of k seeds s_1..s_k becomes k * n seeds, the
+        original ones followed by max(s) + 1, max(s) + 2, ... (so the original trials are a
+        subset). Everything else is unchanged; n = 1 returns this spec. The name gains ``-xN``
+        and the text is re-written so RUNDIR/spec.toml records the scaled grid."""
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise SpecError(f"--scale must be an integer >= 1, got {n!r}")
+        if n == 1:
+            return self
+        grids = []
+        for grid in self.grids:
+            seeds = list(grid.get("seed", [self.defaults.get("seed", 0)]))
+            if any(isinstance(s, bool) or not isinstance(s, int) for s in seeds):
+                raise SpecError(f"spec: seed values must be integers, got {seeds!r}")
+            extra = [max(seeds) + 1 + i for i in range(len(seeds) * (n - 1))]
+            grids.append({**grid, "seed": seeds + extra})
+        name = f"{self.name}-x{n}"
+        data = {"name": name, "description": f"{self.description} (seeds x {n})",
+                "defaults": self.defaults, "gains": self.gains, "grid": grids}
+        return Spec(name, data["description"], self.defaults, self.gains, tuple(grids), dumps(data))
+
     def canonical(self) -> dict:
         """What makes two specs the same run: everything but the free-text name and description."""
         return {"defaults": self.defaults, "gains": self.gains, "grids": [dict(g) for g in self.grids]}
@@ -84,6 +107,31 @@ class Spec:
 
 def _compact(value) -> str:
     return f"{value:g}" if isinstance(value, float) else str(value).lower()
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise SpecError(f"spec: cannot write {value!r} as TOML")
+
+
+def dumps(data: dict) -> str:
+    """A spec as TOML text (the subset specs use: scalars and lists of scalars in the top level,
+    ``[defaults]``, ``[gains.<id>]`` and ``[[grid]]``); ``parse(dumps(d))`` gives d back."""
+    lines = [f"{k} = {_toml_value(data[k])}" for k in ("name", "description") if k in data]
+    if data.get("defaults"):
+        lines += ["", "[defaults]"] + [f"{k} = {_toml_value(v)}" for k, v in data["defaults"].items()]
+    for controller, table in (data.get("gains") or {}).items():
+        lines += ["", f"[gains.{controller}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    for grid in data.get("grid", ()):
+        lines += ["", "[[grid]]"] + [f"{k} = {_toml_value(v)}" for k, v in grid.items()]
+    return "\n".join(lines) + "\n"
 
 
 def parse(text: str, source: str = "spec") -> Spec:
