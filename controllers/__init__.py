@@ -39,5 +39,7 @@ def make_controller(controller_id: str, model: ArmModel, task: Task, dt: float, 
 
 __all__ = [
     "CONTROLLERS", "PEG_TASK", "PLATE_TASK", "ArmModel", "Command", "Controller", "ControllerState",
+    "HybridGains", "HybridImpedanceGains", "ImpedanceGains", "ImplicitGains", "JointPDGains",
     "Reference", "Sensed", "Task", "contact_wrench_from_sensor", "default_gains", "make_controller",
+    "with_model_error", "with_overrides",
 ]

@@ -24,7 +24,7 @@ from pymunk import batch
 from pymunk._chipmunk_cffi import ffi, lib
 
 from .arm import N_JOINTS, ArmParams
-from .scenes import PegScene, PlateScene, Scene, check_tool_fits
+from .scenes import PegScene, Scene, check_tool_fits
 from .sensor import SensorParams, WristSensor
 
 # A torque source as a rotary spring: torque = K (rest - q); with K this small, the change of q

@@ -14,7 +14,6 @@ from closed_loop import (
 from controllers.gains import ImplicitGains, ImpedanceGains
 from controllers.model import dynamics, ik
 from sim2d import Mount, SensorParams
-from trials.loop import run_loop
 
 FREE_PATH = ((0.45, 0.30, 0.0), (0.60, 0.40, 0.1), 1.5)  # 0.18 m and 0.1 rad in 1.5 s
 SPRING_WALL = Mount(stiffness_n_per_m=2e4)
