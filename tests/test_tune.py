@@ -1,0 +1,48 @@
+"""forcelab tune on a tiny problem: at least as good as the defaults, reproducible with a seed."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from trials.spec import SpecError, parse
+from trials.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, tune
+
+TINY = Problem("impedance_inner", ("kd_compliant",), clearances_mm=(1.0,), misalignments_mm=(-4.0,),
+               speed_mps=0.03, time_limit_s=3.0)
+
+
+def test_objective_as_stated():
+    rows = [{"success": True, "peak_contact_force_n": 4.0, "insertion_time_s": 1.0},
+            {"success": True, "peak_contact_force_n": 2.0, "insertion_time_s": 5.0},   # too slow
+            {"success": False, "peak_contact_force_n": 1.0, "insertion_time_s": None},
+            {"success": True, "peak_contact_force_n": 6.0, "insertion_time_s": 2.0}]
+    assert objective(rows, 3.0) == pytest.approx((4.0 + PENALTY_N + PENALTY_N + 6.0) / 4)
+    assert objective([], 3.0) == PENALTY_N
+
+
+def test_gains_scale_whole_triples():
+    assert gains_at(TINY, [0.0]) == {"kd_compliant": [600.0, 600.0, 3.0]}
+    assert gains_at(TINY, [1.0]) == {"kd_compliant": [6000.0, 6000.0, 30.0]}
+    assert gains_at(Problem("hybrid_pf"), [0.0, -1.0]) == {"kpf": 1500.0, "kvf": [1.0, 12.0, 12.0]}
+    with pytest.raises(SpecError):
+        check(Problem("hybrid_pf", ("nope",)))
+    with pytest.raises(SpecError):
+        check(Problem("nope"))
+
+
+def test_tune_tiny_problem(tmp_path):
+    first = tune(TINY, tmp_path / "a", popsize=1, maxiter=1, seed=3)
+    assert first.objective <= first.default_objective
+    assert first.default_objective < PENALTY_N  # the defaults insert this peg
+    assert first.evaluations >= 2
+    second = tune(TINY, tmp_path / "b", popsize=1, maxiter=1, seed=3)
+    assert second.gains == first.gains and second.objective == first.objective
+    assert second.history == first.history
+    text = fragment(TINY, first)
+    spec = parse(text, "tuned")  # what `forcelab run` accepts
+    assert spec.gains == {"impedance_inner": first.gains}
+    assert tomllib.loads(text)["gains"]["impedance_inner"]["kd_compliant"] == first.gains["kd_compliant"]
+    params = spec.validate()
+    assert params[0].gains == first.gains
