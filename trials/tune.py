@@ -73,15 +73,15 @@ class Result:
 
 def check(problem: Problem) -> None:
     if problem.controller not in CONTROLLERS:
-        raise SpecError(f"tune: controller must be one of {', '.join(CONTROLLERS)}, got {problem.controller!r}")
+        raise SpecError(f"controller must be one of {', '.join(CONTROLLERS)}, got {problem.controller!r}")
     defaults = default_gains(problem.controller)
     for name in problem.names():
         if not hasattr(defaults, name):
-            raise SpecError(f"tune: {name} is not a gain of {problem.controller}")
+            raise SpecError(f"{name} is not a gain of {problem.controller}")
     if not problem.clearances_mm or not problem.misalignments_mm:
-        raise SpecError("tune: needs at least one clearance and one misalignment")
+        raise SpecError("needs at least one clearance and one misalignment")
     if problem.time_limit_s <= 0:
-        raise SpecError(f"tune: --time-limit-s must be > 0, got {problem.time_limit_s}")
+        raise SpecError(f"--time-limit-s must be > 0, got {problem.time_limit_s}")
 
 
 def gains_at(problem: Problem, x) -> dict:
