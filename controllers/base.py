@@ -148,9 +148,10 @@ class Controller:
         return ControllerState()
 
     def law(self, state: ControllerState, t: float, d: Dynamics, q: list, qd: list, x_rate: list,
-            ref: Ref, f_e: list, f_rate: list) -> tuple[list, list, list, ControllerState]:
-        """(tau before saturation, X_r, selection diagonal, state) for one tick, all plain lists;
-        ``x_rate`` is X' = J q'."""
+            ref: Ref, f_e: list, f_rate: list) -> tuple[list, list, list, tuple | None]:
+        """(tau before saturation, X_r, selection diagonal, memory) for one tick, all plain lists;
+        ``x_rate`` is X' = J q'. ``memory`` is the law's new (x_r, xd_r, switch_level, switch_origin),
+        or None for a law that keeps none; ``step`` builds the next ControllerState from it."""
         raise NotImplementedError
 
     def step(self, state: ControllerState, sensed: Sensed, ref: Reference) -> tuple[Command, ControllerState]:
@@ -165,20 +166,25 @@ class Controller:
             raw = state.f_filtered if state.f_filtered is not None else [0.0, 0.0, 0.0]
         else:
             limit = self._range
-            if limit is not None and any(abs(w) > r for w, r in zip(wrench, limit)):
+            if limit is not None and (abs(wrench[0]) > limit[0] or abs(wrench[1]) > limit[1]
+                                      or abs(wrench[2]) > limit[2]):
                 fault = "wrench reading beyond the sensor range"
                 wrench = [min(max(w, -r), r) for w, r in zip(wrench, limit)]
             raw = contact_wrench_from_sensor(self.model, d.x, wrench, self._tcp_accel(state, x_rate))
         f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
         r = Ref(ref.x.tolist(), ref.xd.tolist(), ref.xdd.tolist(), ref.f.tolist(), ref.fd.tolist(), ref.fdd.tolist())
         try:
-            tau, x_r, selection, state = self.law(state, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)
+            tau, x_r, selection, memory = self.law(state, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)
         except ZeroDivisionError:
             return self._hold(state, ref, "singular Jacobian"), state
         if not math.isfinite(sum(tau)):
             return self._hold(state, ref, "non-finite torque from the law"), state
-        clipped = [min(max(v, -m), m) for v, m in zip(tau, self._tau_max)]
-        state = ControllerState(f_e, state.x_r, state.xd_r, state.switch_level, state.switch_origin, clipped, x_rate)
+        m0, m1, m2 = self._tau_max
+        t0, t1, t2 = tau
+        clipped = [min(max(t0, -m0), m0), min(max(t1, -m1), m1), min(max(t2, -m2), m2)]
+        if memory is None:
+            memory = (state.x_r, state.xd_r, state.switch_level, state.switch_origin)
+        state = ControllerState(f_e, *memory, clipped, x_rate)
         out = np.array((clipped, x_r, selection, f_e))  # one allocation for the four outputs
         return Command(out[0], out[1], out[2], out[3], clipped != tau, fault), state
 

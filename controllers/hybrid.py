@@ -84,8 +84,7 @@ class HybridPF(_Hybrid):
         a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - kv[i] * x_rate[i]
                for i in range(3)]  # eq. 15
         a = [s[i] * a_t[i] + (1.0 - s[i]) * a_n[i] for i in range(3)]
-        state = ControllerState(state.f_filtered, None, None, level, origin, state.tau)
-        return computed_torque(d, a, f_e), ref.x, s, state
+        return computed_torque(d, a, f_e), ref.x, s, (None, None, level, origin)
 
 
 class HybridPFAbrupt(HybridPF):
@@ -113,7 +112,7 @@ class HybridImpedance(_Hybrid):
         level, origin, s, a_t = self.switched_position_law(state, t, d, x_rate, ref, f_e)
         kp, kd = self._kpp, self._kdp
         if level == 0:
-            return computed_torque(d, a_t, f_e), ref.x, s, state
+            return computed_torque(d, a_t, f_e), ref.x, s, None
         x_r = d.x if state.x_r is None else state.x_r
         xd_r = x_rate if state.xd_r is None else state.xd_r
         md, bd, dt = g.md_force, g.bd_force, self.dt
@@ -122,6 +121,5 @@ class HybridImpedance(_Hybrid):
         x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
         a = [s[i] * a_t[i] + (1.0 - s[i]) * (xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]))
              for i in range(3)]
-        state = ControllerState(state.f_filtered, x_r, xd_r, level, origin, state.tau)
         x_logged = [x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
-        return computed_torque(d, a, f_e), x_logged, s, state
+        return computed_torque(d, a, f_e), x_logged, s, (x_r, xd_r, level, origin)

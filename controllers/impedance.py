@@ -39,7 +39,7 @@ class Impedance(_ImpedanceLaw):
 
     def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
         a = target_acceleration(ref, d.x, x_rate, f_e, self._md, self._bd, self._kd)
-        return computed_torque(d, a, f_e), ref.x, [1.0, 1.0, 1.0], state
+        return computed_torque(d, a, f_e), ref.x, [1.0, 1.0, 1.0], None
 
 
 class ImpedanceInner(_ImpedanceLaw):
@@ -63,5 +63,4 @@ class ImpedanceInner(_ImpedanceLaw):
         x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
         kp, kd = self._inner_kp, self._inner_kd
         a = [xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]) for i in range(3)]  # eq. 12
-        state = ControllerState(state.f_filtered, x_r, xd_r, state.switch_level, state.switch_origin, state.tau)
-        return computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], state
+        return computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], (x_r, xd_r, 0, None)

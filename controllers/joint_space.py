@@ -30,7 +30,7 @@ class JointPD(Controller):
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
         kp, kv, g = self._kp, self._kv, d.G
         tau = [kp[i] * (theta_d[i] - q[i]) + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
-        return tau, ref.x, [1.0, 1.0, 1.0], state
+        return tau, ref.x, [1.0, 1.0, 1.0], None
 
 
 class Implicit(Controller):
@@ -52,4 +52,4 @@ class Implicit(Controller):
         spring = transpose_matvec(d.J, [self._kpx[i] * dx[i] for i in range(3)])
         kv, g = self._kv, d.G
         tau = [spring[i] + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
-        return tau, ref.x, [1.0, 1.0, 1.0], state
+        return tau, ref.x, [1.0, 1.0, 1.0], None

@@ -109,6 +109,7 @@ class ForceFilter:
         """(filtered, rate) from the previous filtered value (None on the first tick), as lists."""
         if previous is None:
             return list(raw), [0.0, 0.0, 0.0]
-        a, dt = self.alpha, self.dt
-        filtered = [p + a * (r - p) for p, r in zip(previous, raw)]
-        return filtered, [(f - p) / dt for f, p in zip(filtered, previous)]
+        a, rate = self.alpha, self.alpha / self.dt  # (filtered - previous) / dt = a (raw - previous) / dt
+        d0, d1, d2 = raw[0] - previous[0], raw[1] - previous[1], raw[2] - previous[2]
+        return ([previous[0] + a * d0, previous[1] + a * d1, previous[2] + a * d2],
+                [rate * d0, rate * d1, rate * d2])
