@@ -33,7 +33,7 @@ def test_model_and_plant_accelerations_agree_at_the_default_substep():
     for _ in range(25):
         q, qd = rng.uniform(-1.5, 1.5, 3), rng.uniform(-2.0, 2.0, 3)
         tau = rng.uniform(-1.0, 1.0, 3) * np.array([60.0, 30.0, 8.0])
-        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=h, substeps=1, iterations=100))
+        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=h, substeps=1))
         plant.set_state(q, qd)
         qdd_plant = (plant.step(tau).qd - qd) / h
         qdd_model = forward_dynamics(model, q, qd, tau)
