@@ -310,8 +310,9 @@ class Plant:
         if not all(math.isfinite(v) for v in tau):
             raise FloatingPointError(f"non-finite joint torque commanded: {tau!r}")
         q = self._q
+        set_rest = lib.cpDampedRotarySpringSetRestAngle  # pymunk's property setter costs ~1 us each
         for i, actuator in enumerate(self._actuators):
-            actuator.rest_angle = q[i] + tau[i] / _ACTUATOR_STIFFNESS
+            set_rest(actuator._constraint, q[i] + tau[i] / _ACTUATOR_STIFFNESS)
         self._tau = np.array(tau)  # as applied, after saturation
         link3 = self.links[2]
         tool_velocity_before, w_before = self._tool_com_velocity(), link3.angular_velocity
@@ -432,15 +433,15 @@ class Plant:
     def _friction_torques(self, qd: np.ndarray) -> np.ndarray:
         """The last substep's friction torque on each joint (N m): the stiction motor's signed
         impulse over the substep, plus the viscous term."""
-        tau_f = np.zeros(N_JOINTS)
+        tau_f = [0.0, 0.0, 0.0]
         for i, motor, words in self._coulomb:
-            j_acc = words[_MOTOR_JACC_WORD]
-            if abs(abs(j_acc) - motor.impulse) > 1e-12 * max(1.0, motor.impulse):
+            j_acc, magnitude = words[_MOTOR_JACC_WORD], lib.cpConstraintGetImpulse(motor._constraint)
+            if abs(abs(j_acc) - magnitude) > 1e-12 * max(1.0, magnitude):
                 raise RuntimeError("Chipmunk's cpSimpleMotor layout changed: update _MOTOR_JACC_WORD")
             tau_f[i] = -j_acc / self._h  # the motor's impulse on its first body, the child link
         for i, damping in self._viscous:
             tau_f[i] -= damping * qd[i]
-        return tau_f
+        return np.array(tau_f)
 
     def _observe(self, tool_velocity_before: tuple[float, float], w_before: float,
                  rows_before_last: int, push: tuple[float, float, float] | None) -> PlantState:
