@@ -578,13 +578,13 @@ if tuple(METRICS) != DESIGN_COLUMNS:
 EXTRA_COLUMNS: dict[str, Any] = {
     "label": pl.Utf8, "friction": pl.Boolean, "sensor_noise_n": pl.Float64,
     "env_stiffness_n_per_m": pl.Float64, "misalignment_mm": pl.Float64,
-    "model_mass_scale": pl.Float64,
+    "model_mass_scale": pl.Float64, "gain_set": pl.Utf8, "gains": pl.Utf8,
     "error": pl.Utf8, "log": pl.Utf8, "log_file": pl.Utf8, "problems": pl.Utf8,
     "unavailable": pl.Utf8, "not_applicable": pl.Utf8, "software": pl.Utf8, "cache_key": pl.Utf8,
 }
 SCHEMA: dict[str, Any] = {**{m.name: m.dtype for m in METRICS.values()}, **EXTRA_COLUMNS}
 _EXTRA_PARAMS = ("label", "friction", "sensor_noise_n", "env_stiffness_n_per_m",
-                 "misalignment_mm", "model_mass_scale")
+                 "misalignment_mm", "model_mass_scale", "gain_set")
 
 
 def evaluate(tr: Trial) -> dict[str, Any]:
@@ -607,6 +607,10 @@ def evaluate(tr: Trial) -> dict[str, Any]:
         except Unavailable:
             value = None
         row[name] = value
+    try:  # the trial's gain overrides (JSON), so gain sets can be shown side by side
+        row["gains"] = orjson.dumps(tr.param("gains") or {}, option=orjson.OPT_SORT_KEYS).decode()
+    except Unavailable:
+        row["gains"] = None
     row["error"] = "" if tr.index_row is None else str(tr.index_row.get("error") or "")
     row["log"] = tr.log
     software = tr.metadata.get("software")

@@ -461,6 +461,28 @@ def _condition_label(row: dict, columns: list[str]) -> str:
     return ", ".join(parts)
 
 
+def gain_set_blocks(frame: pl.DataFrame) -> list[Block]:
+    """Each controller's gain sets side by side (e.g. the paper's defaults against ``forcelab
+    tune``'s): the overrides each set applies, and what they give over every condition of the run."""
+    aggregated = studies.aggregate(frame, by=("gain_set",))
+    overrides = {(r["controller"], r["gain_set"]): r["gains"] for r in frame.select("controller", "gain_set", "gains").unique().to_dicts()}
+    rows = []
+    for r in aggregated.to_dicts():
+        gains = overrides.get((r["controller"], r["gain_set"])) or "{}"
+        rows.append([r["controller"], r["gain_set"], "defaults" if gains == "{}" else gains,
+                     f"{r['successes']}/{r['n']}", _rounded(r["peak_contact_force_n_median"], 1),
+                     _rounded(r["insertion_time_s_median"], 2)])
+    return [h(3, "Gain sets side by side"),
+            p("Per controller and gain set, over every condition of this run: the gain overrides the set "
+              "applies (gains not named keep controllers/gains.py's defaults), successes, median peak "
+              "contact force (N) and median insertion time (s)."),
+            table(["controller", "gain set", "gain overrides", "successes", "peak force", "insertion time"], rows)]
+
+
+def _rounded(value, digits: int) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
 def study_blocks(out: Path, metrics: pl.DataFrame) -> list[Block]:
     """The study sections (a run with several seeds or a varied study axis): the computed
     findings, success-rate heat maps, sensitivity curves and the ranking per condition."""
@@ -475,6 +497,8 @@ def study_blocks(out: Path, metrics: pl.DataFrame) -> list[Block]:
                 f"95 % impossible). Nominal values (the most frequent in the run): "
                 + (", ".join(f"{k} {studies._fmt_value(k, v)}" for k, v in nominal.items()) or "none")
                 + ". Defined in analysis/studies.py.")]
+    if "gain_set" in varying:
+        blocks += gain_set_blocks(frame)
     blocks.append(h(3, "Beyond the paper (computed from this run)"))
     sentences = studies.findings(frame)
     blocks += [p(s) for s in sentences] or [p("No peg trials to compare.")]

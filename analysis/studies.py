@@ -34,7 +34,7 @@ from .figures import ordered
 Z95 = 1.959964
 LEVEL = 0.95
 STUDY_AXES = ("misalignment_mm", "friction", "sensor_noise_n", "env_stiffness_n_per_m",
-              "model_mass_scale")
+              "model_mass_scale", "gain_set")
 CONDITION_COLUMNS = ("scene", "clearance_mm", "tilt_deg", *STUDY_AXES)
 MEDIAN_METRICS = ("peak_contact_force_n", "insertion_time_s")
 RANKING_RULE = ("higher success rate first, then lower median peak contact force, then lower "
@@ -43,7 +43,8 @@ TOLERANCE_RATE = 0.8
 AXIS_TEXT = {"misalignment_mm": ("misalignment", "mm"), "friction": ("joint friction", ""),
              "sensor_noise_n": ("sensor noise std", "N"),
              "env_stiffness_n_per_m": ("environment stiffness (0 = rigid)", "N/m"),
-             "model_mass_scale": ("model mass scale", ""), "clearance_mm": ("clearance", "mm")}
+             "model_mass_scale": ("model mass scale", ""), "clearance_mm": ("clearance", "mm"),
+             "gain_set": ("gain set", "")}
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -95,11 +96,13 @@ def varying_axes(metrics: pl.DataFrame) -> list[str]:
 def nominal_values(metrics: pl.DataFrame) -> dict[str, Any]:
     """Each study axis's nominal value: its most frequent value. An axis whose values are all
     equally frequent (a full factorial axis, e.g. the robustness study's misalignment) has none
-    and is left out."""
+    and is left out; the gain set's is "default" (the paper's gains) wherever that set was run."""
     out = {}
     for column in _present(metrics, STUDY_AXES):
         values = [v for v in metrics[column].to_list() if v is not None]
-        if values:
+        if column == "gain_set" and "default" in values:
+            out[column] = "default"
+        elif values:
             counts = Counter(values).most_common()
             if len(counts) == 1 or counts[0][1] > counts[1][1]:
                 out[column] = counts[0][0]
@@ -264,8 +267,10 @@ def findings(metrics: pl.DataFrame) -> list[str]:
         if "clearance_mm" in axes:
             clearances = sorted(set(frame["clearance_mm"].drop_nulls().to_list()))
             frame = frame.filter(pl.col("clearance_mm") == min(clearances, key=lambda c: (abs(c - 0.5), c)))
+        if axis not in nominal:  # no reference value to compare the others against
+            continue
         agg = aggregate(frame, by=(axis,))
-        base = agg.filter(pl.col(axis) == nominal.get(axis))
+        base = agg.filter(pl.col(axis) == nominal[axis])
         changes, peaks = [], []
         for r in base.to_dicts():
             others = agg.filter(pl.col("controller") == r["controller"], pl.col(axis) != r[axis])

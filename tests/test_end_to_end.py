@@ -63,3 +63,25 @@ def test_run_then_report_on_a_small_grid(tmp_path):
         assert (report / name).exists(), f"index.html references a missing file: {name}"
     for claim_section in ("3.2.1", "3.2.2", "3.2.3", "2.4", "2.3", "3.3"):
         assert claim_section in html
+
+
+def test_a_gain_set_comparison_is_reported_side_by_side(tmp_path):
+    spec = tmp_path / "compare.toml"
+    spec.write_text("""
+[defaults]
+speed_mps = 0.04
+hold_s = 0.2
+[gain_sets.soft.impedance_inner]
+kd_compliant = [120.0, 120.0, 0.6]
+[[grid]]
+controller = ["impedance_inner"]
+gain_set = ["default", "soft"]
+""")
+    rundir = tmp_path / "run"
+    assert forcelab("run", str(spec), "--out", str(rundir), "--workers", "1").returncode == 0
+    reported = forcelab("report", str(rundir))
+    assert reported.returncode == 0, reported.stderr
+    text = (rundir / "report" / "report.md").read_text()
+    section = text[text.index("### Gain sets side by side"):]
+    assert "| impedance_inner | default | defaults |" in section
+    assert '| impedance_inner | soft | {"kd_compliant":[120.0,120.0,0.6]} |' in section

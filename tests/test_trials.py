@@ -198,3 +198,15 @@ def test_rerun_verifies_a_produced_recording(tmp_path):
     result = subprocess.run([rerun, "rrd", "verify", str(trial_paths(tmp_path, params.trial_id)[1])],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
+
+
+def test_gain_sets_run_the_same_trial_with_other_gains():
+    spec = parse(SHORT.replace("[[grid]]", '[gain_sets.soft.impedance_inner]\nkd_compliant = [100.0, 100.0, 1.0]\n\n[[grid]]')
+                 + 'gain_set = ["default", "soft"]\n')
+    trials = {t.trial_id: t for t in spec.trials()}
+    soft = trials["plate-t1deg-impedance_inner-s0-gain_setsoft"]
+    assert soft.gains == {"kd_compliant": [100.0, 100.0, 1.0]}
+    assert trials["plate-t1deg-impedance_inner-s0-gain_setdefault"].gains == {}
+    assert trials["plate-t1deg-hybrid_impedance-s0-gain_setsoft"].gains == {}  # no soft gains for it
+    with pytest.raises(SpecError, match="gain_set 'stiff' is not defined"):
+        parse(SHORT + 'gain_set = ["stiff"]\n').trials()

@@ -41,8 +41,9 @@ def test_tune_tiny_problem(tmp_path):
     assert second.gains == first.gains and second.objective == first.objective
     assert second.history == first.history
     text = fragment(TINY, first)
-    spec = parse(text, "tuned")  # what `forcelab run` accepts
-    assert spec.gains == {"impedance_inner": first.gains}
-    assert tomllib.loads(text)["gains"]["impedance_inner"]["kd_compliant"] == first.gains["kd_compliant"]
+    spec = parse(text, "tuned")  # what `forcelab run` accepts: the paper's gains against the tuned
+    assert spec.gain_sets == {"tuned": {"impedance_inner": first.gains}}
+    assert tomllib.loads(text)["gain_sets"]["tuned"]["impedance_inner"]["kd_compliant"] == first.gains["kd_compliant"]
     params = spec.validate()
-    assert params[0].gains == first.gains
+    assert {p.gain_set for p in params} == {"default", "tuned"}
+    assert all(p.gains == (first.gains if p.gain_set == "tuned" else {}) for p in params)

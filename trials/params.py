@@ -45,6 +45,7 @@ class TrialParams:
     substeps: int = 10
     # the controller's believed model
     model_mass_scale: float = 1.0
+    gain_set: str = "default"  # which of the spec's gain sets gave ``gains`` (for comparisons)
     gains: dict = field(default_factory=dict, compare=True, hash=False)
     label: str = ""  # set by the grid from the axes beyond scene/clearance/tilt/controller/seed
 

@@ -5,6 +5,8 @@
     seed = 0
     [gains.hybrid_pf]                  # gain overrides per controller id
     kpf = 900.0
+    [gain_sets.tuned.hybrid_pf]        # a named alternative, chosen per trial by the gain_set
+    kpf = 450.0                        # field (default "default": the [gains] tables)
     [[grid]]                           # each grid is the product of its axes; the spec is the
     scene = ["peg"]                    # union of its grids, in the order written
     controller = ["impedance", "hybrid_pf"]
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import itertools
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
@@ -29,7 +31,7 @@ from controllers import CONTROLLERS
 from .params import FIELD_NAMES, TrialParams
 from .tasks import build
 
-TOP_LEVEL = ("name", "description", "defaults", "gains", "grid")
+TOP_LEVEL = ("name", "description", "defaults", "gains", "gain_sets", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
 PRESETS = ("paper", "robustness", "sensitivity")
 
@@ -46,6 +48,7 @@ class Spec:
     gains: dict
     grids: tuple[dict, ...]
     text: str  # the TOML as given, kept for the run directory
+    gain_sets: dict = field(default_factory=dict)  # name -> controller -> gain overrides
 
     def trials(self) -> list[TrialParams]:
         """The trials in deterministic order: grids in order, axes varied last-fastest."""
@@ -56,7 +59,7 @@ class Spec:
             for values in itertools.product(*(grid[a] for a in axes)):
                 fields = {**self.defaults, **dict(zip(axes, values))}
                 controller = fields.get("controller", TrialParams.controller)
-                fields["gains"] = dict(self.gains.get(controller, {}))
+                fields["gains"] = dict(self._gain_table(fields.get("gain_set", TrialParams.gain_set), controller))
                 fields["label"] = "-".join(f"{a}{_compact(fields[a])}" for a in extra)
                 try:
                     params = TrialParams(**fields)
@@ -67,6 +70,13 @@ class Spec:
                 seen[params.trial_id] = params
                 trials.append(params)
         return trials
+
+    def _gain_table(self, gain_set, controller: str) -> dict:
+        if gain_set == "default":
+            return self.gains.get(controller, {})
+        if gain_set not in self.gain_sets:
+            raise SpecError(f"spec: gain_set {gain_set!r} is not defined; add [gain_sets.{gain_set}.<controller>]")
+        return self.gain_sets[gain_set].get(controller, {})
 
     def validate(self) -> list[TrialParams]:
         """Expand and build every trial once (without running it)."""
@@ -97,12 +107,13 @@ class Spec:
             grids.append({**grid, "seed": seeds + extra})
         name = f"{self.name}-x{n}"
         data = {"name": name, "description": f"{self.description} (seeds x {n})",
-                "defaults": self.defaults, "gains": self.gains, "grid": grids}
-        return Spec(name, data["description"], self.defaults, self.gains, tuple(grids), dumps(data))
+                "defaults": self.defaults, "gains": self.gains, "gain_sets": self.gain_sets, "grid": grids}
+        return Spec(name, data["description"], self.defaults, self.gains, tuple(grids), dumps(data), self.gain_sets)
 
     def canonical(self) -> dict:
         """What makes two specs the same run: everything but the free-text name and description."""
-        return {"defaults": self.defaults, "gains": self.gains, "grids": [dict(g) for g in self.grids]}
+        return {"defaults": self.defaults, "gains": self.gains, "gain_sets": self.gain_sets,
+                "grids": [dict(g) for g in self.grids]}
 
 
 def _compact(value) -> str:
@@ -129,6 +140,9 @@ def dumps(data: dict) -> str:
         lines += ["", "[defaults]"] + [f"{k} = {_toml_value(v)}" for k, v in data["defaults"].items()]
     for controller, table in (data.get("gains") or {}).items():
         lines += ["", f"[gains.{controller}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    for set_name, tables in (data.get("gain_sets") or {}).items():
+        for controller, table in tables.items():
+            lines += ["", f"[gain_sets.{set_name}.{controller}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
     for grid in data.get("grid", ()):
         lines += ["", "[[grid]]"] + [f"{k} = {_toml_value(v)}" for k, v in grid.items()]
     return "\n".join(lines) + "\n"
@@ -165,8 +179,17 @@ def parse(text: str, source: str = "spec") -> Spec:
                 raise SpecError(f"spec: unknown field grid[{i}].{axis}")
             if not isinstance(values, list) or not values:
                 raise SpecError(f"spec: grid[{i}].{axis} must be a non-empty list, got {values!r}")
+    gain_sets = data.get("gain_sets", {})
+    if not isinstance(gain_sets, dict) or any(not isinstance(t, dict) for t in gain_sets.values()):
+        raise SpecError(f"spec: gain_sets must be tables [gain_sets.<name>.<controller>], got {gain_sets!r}")
+    for set_name, tables in gain_sets.items():
+        if set_name == "default":
+            raise SpecError("spec: gain_sets.default is the [gains] tables; name the set otherwise")
+        for controller, table in tables.items():
+            if controller not in CONTROLLERS or not isinstance(table, dict):
+                raise SpecError(f"spec: gain_sets.{set_name}.{controller}: controller must be one of {', '.join(CONTROLLERS)}")
     return Spec(str(data.get("name", source)), str(data.get("description", "")), defaults, gains,
-                tuple(grids), text)
+                tuple(grids), text, gain_sets)
 
 
 def load(spec: str | None) -> Spec:

@@ -163,7 +163,10 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
 
 
 def fragment(problem: Problem, result: Result) -> str:
-    """The tuned gains as a spec fragment (``[gains.<id>]``), with the problem in comments."""
+    """The tuned gains as a spec that ``forcelab run`` accepts, with the problem in comments: the
+    gains as the gain set ``tuned`` and a grid running the controller with the paper's gains
+    (``default``) and the tuned ones over the tuning conditions, so its report shows the two side
+    by side. To use the tuned gains elsewhere, copy the table as ``[gains.<id>]``."""
     header = [
         f"# forcelab tune {result.controller}: gains {', '.join(result.names)} scaled by 10^x, |x| <= {BOUND:g}",
         f"# objective: mean over peg trials (clearance {list(problem.clearances_mm)} mm x misalignment "
@@ -172,5 +175,12 @@ def fragment(problem: Problem, result: Result) -> str:
         f"# tuned {result.objective:.4g}, defaults {result.default_objective:.4g}; "
         f"{result.evaluations} candidates in {result.wall_s:.0f} s",
     ]
-    body = dumps({"gains": {result.controller: result.gains}})
+    body = dumps({
+        "name": f"tuned-{result.controller}",
+        "description": f"{result.controller}: the paper's gains against forcelab tune's",
+        "defaults": {"scene": "peg", "seed": problem.seed, "speed_mps": problem.speed_mps},
+        "gain_sets": {"tuned": {result.controller: result.gains}},
+        "grid": [{"controller": [result.controller], "clearance_mm": list(problem.clearances_mm),
+                  "misalignment_mm": list(problem.misalignments_mm), "gain_set": ["default", "tuned"]}],
+    })
     return "\n".join(header) + "\n" + body
