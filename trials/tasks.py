@@ -48,14 +48,17 @@ class TrialSetup:
     force: np.ndarray  # F_d once in contact
     duration_s: float
 
-    def reference(self, t: float) -> C.Reference:
-        # plain floats: numpy's reductions (norm) may round differently with memory alignment,
-        # which would make a trial depend on the process it runs in
+    def __post_init__(self) -> None:
+        # the straight path X_d runs along, in plain floats: numpy's reductions (norm) may round
+        # differently with memory alignment, which would make a trial depend on its process
         x0 = self.start.tolist()
         delta = [b - a for a, b in zip(x0, self.end.tolist())]
         distance = math.sqrt(sum(d * d for d in delta))
+        object.__setattr__(self, "_path", (x0, [d / distance for d in delta], distance))
+
+    def reference(self, t: float) -> C.Reference:
+        x0, u, distance = self._path
         s, sd, sdd = cruise_distance(distance, self.params.speed_mps, RAMP_S, t)
-        u = [d / distance for d in delta]
         zero = np.zeros(3)
         return C.Reference(np.array([a + s * b for a, b in zip(x0, u)]), np.array([sd * b for b in u]),
                            np.array([sdd * b for b in u]), self.force, zero, zero)
