@@ -2,10 +2,11 @@
 
 Everything that runs per physics substep runs inside Chipmunk, in C:
 
-- joint actuators are rotary springs of negligible stiffness whose rest angle is set once per tick
-  so that they apply the commanded torque, equal and opposite on the two links of a joint;
+- each joint's actuator and viscous friction are one damped rotary spring between adjacent links:
+  its stiffness is negligible and its rest angle is set once per tick so that it applies the
+  commanded torque, equal and opposite on the two links; its damping is the viscous coefficient;
 - Coulomb friction with true stiction is a zero-rate motor between adjacent links whose maximum
-  torque is the Coulomb level; viscous friction is a zero-stiffness damped rotary spring;
+  torque is the Coulomb level;
 - joint limits are rotary limit joints.
 
 Readings are taken once per tick, from the tick's last substep, as a sampling sensor would: the
@@ -16,6 +17,7 @@ the wrist wrench from the tool's momentum balance over that substep (see ``_wris
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +33,7 @@ from .sensor import SensorParams, WristSensor
 # within one tick alters the torque by ~1e-11 N m.
 _ACTUATOR_STIFFNESS = 1e-9
 # cpSimpleMotor = cpConstraint (13 words) + rate, iSum, jAcc: the signed friction impulse, which
-# Pymunk only exposes as a magnitude. Checked against that magnitude on every read.
+# Pymunk only exposes as a magnitude. Proved once at import (``_check_motor_layout``).
 _MOTOR_JACC_WORD = 15
 _ARBITER_FIELDS = (
     batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.CONTACT_COUNT
@@ -39,6 +41,10 @@ _ARBITER_FIELDS = (
     | batch.ArbiterFields.DISTANCE_1 | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2
     | batch.ArbiterFields.DISTANCE_2
 )  # per arbiter: 3 ints (A id, B id, count) and 12 floats, point 2 zero-filled when count is 1
+_ARBITER_INTS, _ARBITER_FLOATS = struct.Struct("3P"), struct.Struct("12d")
+_BODY_FIELDS = (batch.BodyFields.POSITION | batch.BodyFields.ANGLE | batch.BodyFields.VELOCITY
+                | batch.BodyFields.ANGULAR_VELOCITY)  # per body, in the order added: y, z, angle, vy, vz, omega
+_LINK_FLOATS = 6 * N_JOINTS
 _WORD = np.dtype(np.uintp).itemsize
 _TOOL_CATEGORY = 0b01
 PLATE_CORNER_RADIUS_M = 0.001
@@ -89,8 +95,22 @@ class PlantState:
     max_penetration_m: float
 
 
-def _cross(a: tuple[float, float], b: tuple[float, float]) -> float:
-    return a[0] * b[1] - a[1] * b[0]
+def _check_motor_layout() -> None:
+    """Prove ``_MOTOR_JACC_WORD`` on a motor braking a spinning body: the word must hold the
+    clamped impulse with the sign that slows the body, on this build of Chipmunk."""
+    space = pymunk.Space()
+    body = pymunk.Body(1.0, 1.0)
+    body.angular_velocity = 1.0
+    motor = pymunk.SimpleMotor(body, space.static_body, 0.0)
+    motor.max_force = 10.0  # 0.1 N s over the step: less than stopping the body needs
+    space.add(body, motor)
+    space.step(0.01)
+    j_acc = ffi.cast("double *", motor._constraint)[_MOTOR_JACC_WORD]
+    if abs(j_acc - 0.1) > 1e-12 or abs(j_acc - motor.impulse) > 1e-12:
+        raise RuntimeError("Chipmunk's cpSimpleMotor layout changed: update _MOTOR_JACC_WORD")
+
+
+_check_motor_layout()
 
 
 class Plant:
@@ -132,6 +152,16 @@ class Plant:
         self._batch_data.floatArray = self._arbiter_buf._float_arr
         self._batch_data.intArray = self._arbiter_buf._int_arr
         self._batch_iterator = ffi.addressof(lib, "pmSpaceArbiterIteratorFuncBatched")
+        self._body_buf = batch.Buffer()
+        self._body_data = ffi.new("pmBatchedData *")
+        self._body_data.fields = _BODY_FIELDS.value
+        self._body_data.floatArray = self._body_buf._float_arr
+        self._body_data.intArray = self._body_buf._int_arr
+        self._body_iterator = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+        ids = batch.Buffer()
+        batch.get_space_bodies(space, batch.BodyFields.BODY_ID, ids)
+        if list(memoryview(ids.int_buf()).cast("P"))[:N_JOINTS] != [b.id for b in self.links]:
+            raise RuntimeError("Chipmunk no longer lists bodies in the order added: fix _read_links")
         self._tool_body_id = self.links[2].id
         self.set_state(q0, np.zeros(N_JOINTS))
         self._tau = np.zeros(N_JOINTS)
@@ -162,7 +192,7 @@ class Plant:
 
         self._tcp_local = (l3.length_m + tool.length_m, 0.0)
         self._flange_local = (l3.length_m, 0.0)
-        self._tool_com_local = (l3.length_m + tool.com_m, 0.0)
+        self._tool_com_from_cog_m = l3.length_m + tool.com_m - self.links[2].center_of_gravity.x
         self._tool_shapes = self._tool_collision_shapes()
         for shape in self._tool_shapes:
             shape.friction = self.scene.contact_mu
@@ -171,25 +201,26 @@ class Plant:
             self._add_shape(shape)
 
         self._pivots, self._actuators, self._coulomb, self._viscous = [], [], [], []
+        friction = arm.friction
         for i in range(N_JOINTS):
             parent = space.static_body if i == 0 else self.links[i - 1]
             child = self.links[i]
             # anchors in each body's frame: the joint is the parent's distal end and the child's origin
             anchor_parent = arm.base_yz_m if i == 0 else (arm.links[i - 1].length_m, 0.0)
             pivot = pymunk.PivotJoint(parent, child, anchor_parent, (0.0, 0.0))
-            actuator = pymunk.DampedRotarySpring(child, parent, 0.0, _ACTUATOR_STIFFNESS, 0.0)
+            viscous = friction.viscous_nms[i] if friction.enabled else 0.0
+            actuator = pymunk.DampedRotarySpring(child, parent, 0.0, _ACTUATOR_STIFFNESS, viscous)
             limit = pymunk.RotaryLimitJoint(parent, child, arm.q_min_rad[i], arm.q_max_rad[i])
             space.add(pivot, actuator, limit)
             self._pivots.append(pivot)
-            self._actuators.append(actuator)
-            if arm.friction.enabled and arm.friction.coulomb_nm[i] > 0:
+            self._actuators.append(actuator._constraint)
+            if viscous > 0:
+                self._viscous.append((i, viscous))
+            if friction.enabled and friction.coulomb_nm[i] > 0:
                 motor = pymunk.SimpleMotor(child, parent, 0.0)
-                motor.max_force = arm.friction.coulomb_nm[i]
+                motor.max_force = friction.coulomb_nm[i]
                 space.add(motor)
-                self._coulomb.append((i, motor, ffi.cast("double *", motor._constraint)))
-            if arm.friction.enabled and arm.friction.viscous_nms[i] > 0:
-                space.add(pymunk.DampedRotarySpring(child, parent, 0.0, 0.0, arm.friction.viscous_nms[i]))
-                self._viscous.append((i, arm.friction.viscous_nms[i]))
+                self._coulomb.append((i, ffi.cast("double *", motor._constraint)))
 
     def _add_shape(self, shape: pymunk.Shape) -> None:
         """Chipmunk numbers shapes from a process-wide counter and orders contacts by those numbers,
@@ -263,32 +294,50 @@ class Plant:
             joint_vel = joint_vel + omega * np.array([-r_next[1], r_next[0]])
             joint = joint + r_next
         self.space.reindex_shapes_for_body(self.links[2])
-        self._q = np.asarray(q, dtype=float).copy()
+        self._q = [float(v) for v in q]
+        self._tool_motion = self._tool_motion_of(self._read_links())
+
+    def _read_links(self) -> list[float]:
+        """Each link's (y, z, angle, vy, vz, omega), link after link, from one call into Chipmunk
+        (Pymunk's body properties cost ~0.5 us each). (y, z) is the link's origin, its proximal
+        joint; (vy, vz) is its centre of gravity's velocity."""
+        floats = self._body_buf._float_arr
+        floats.num = 0
+        lib.cpSpaceEachBody(self.space._space, self._body_iterator, self._body_data)
+        return ffi.unpack(floats.arr, _LINK_FLOATS)
+
+    def _tool_motion_of(self, links: list[float]) -> tuple[float, float, float]:
+        """(vy, vz) of the tool's centre of mass and link 3's angular rate, from ``_read_links``."""
+        angle, vy, vz, omega = links[14], links[15], links[16], links[17]
+        r = self._tool_com_from_cog_m
+        return vy - omega * r * math.sin(angle), vz + omega * r * math.cos(angle), omega
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
-        a1, a2, a3 = (b.angle for b in self.links)
-        w1, w2, w3 = (b.angular_velocity for b in self.links)
+        links = self._read_links()
+        a1, a2, a3, w1, w2, w3 = links[2], links[8], links[14], links[5], links[11], links[17]
         return np.array([a1, a2 - a1, a3 - a2]), np.array([w1, w2 - w1, w3 - w2])
 
     def joint_points(self) -> list[tuple[float, float]]:
         """(Y, Z) of the base, joint 2, joint 3, the flange and the TCP: the arm as a polyline."""
-        l3 = self.links[2]
-        flange, tcp = l3.local_to_world(self._flange_local), l3.local_to_world(self._tcp_local)
-        points = [tuple(self.arm.base_yz_m)] + [(b.position.x, b.position.y) for b in self.links[1:]]
-        return points + [(flange.x, flange.y), (tcp.x, tcp.y)]
+        links = self._read_links()
+        y3, z3, a3 = links[12], links[13], links[14]
+        c, s = math.cos(a3), math.sin(a3)
+        flange, reach = self._flange_local[0], self._tcp_local[0]
+        return [tuple(self.arm.base_yz_m), (links[6], links[7]), (y3, z3),
+                (y3 + flange * c, z3 + flange * s), (y3 + reach * c, z3 + reach * s)]
 
     def tcp_pose(self) -> np.ndarray:
-        body = self.links[2]
-        p = body.local_to_world(self._tcp_local)
-        return np.array([p.x, p.y, body.angle])
+        links = self._read_links()
+        y3, z3, a3 = links[12], links[13], links[14]
+        reach = self._tcp_local[0]
+        return np.array([y3 + reach * math.cos(a3), z3 + reach * math.sin(a3), a3])
 
     def initial_state(self) -> PlantState:
         """The state at t = 0, before any torque: the arm held at rest (by its brakes), so the wrist
         feels the tool's weight, plus the sensor's bias and noise."""
         q, qd = self.joint_state()
-        link3 = self.links[2]
         weight = self.arm.tool.mass_kg * self.arm.gravity_mps2
-        theta = link3.angle
+        theta = float(q.sum())
         c, s = math.cos(theta), math.sin(theta)
         wrist = (0.0, -weight, -weight * self.arm.tool.com_m * c)
         reported, saturated = self.sensor.read((c * wrist[0] + s * wrist[1], -s * wrist[0] + c * wrist[1], wrist[2]))
@@ -305,39 +354,37 @@ class Plant:
         optionally an ``external_wrench`` (fy, fz, mx; world frame, at the TCP) on the tool, as a
         hand or a disturbance would push it. It counts as part of the environment's wrench on the
         tool (``contact_wrench``) and the sensor feels it."""
-        tau_max = self.arm.tau_max_nm
-        tau = [min(max(float(tau[i]), -tau_max[i]), tau_max[i]) for i in range(N_JOINTS)]
-        if not all(math.isfinite(v) for v in tau):
+        m0, m1, m2 = self.arm.tau_max_nm
+        t0, t1, t2 = float(tau[0]), float(tau[1]), float(tau[2])
+        tau = [min(max(t0, -m0), m0), min(max(t1, -m1), m1), min(max(t2, -m2), m2)]
+        if not math.isfinite(tau[0] + tau[1] + tau[2]):
             raise FloatingPointError(f"non-finite joint torque commanded: {tau!r}")
         q = self._q
         set_rest = lib.cpDampedRotarySpringSetRestAngle  # pymunk's property setter costs ~1 us each
         for i, actuator in enumerate(self._actuators):
-            set_rest(actuator._constraint, q[i] + tau[i] / _ACTUATOR_STIFFNESS)
+            set_rest(actuator, q[i] + tau[i] / _ACTUATOR_STIFFNESS)
         self._tau = np.array(tau)  # as applied, after saturation
         link3 = self.links[2]
-        tool_velocity_before, w_before = self._tool_com_velocity(), link3.angular_velocity
         # Chipmunk's step directly: Pymunk's Space.step only adds bookkeeping for objects added or
         # removed during a step, which the plant never does.
         h, raw_space, buf = self._h, self.space._space, self._arbiter_buf
         step, each_arbiter, iterator, data = lib.cpSpaceStep, lib.cpSpaceEachCachedArbiter, self._batch_iterator, self._batch_data
         buf.clear()
+        arbiter_ints = buf._int_arr
         push = None if external_wrench is None else tuple(float(v) for v in external_wrench)
+        last = self.physics.substeps - 1
         for k in range(self.physics.substeps):
             if push is not None:  # body forces reset after every step
                 link3.apply_force_at_world_point(push[:2], link3.local_to_world(self._tcp_local))
                 link3.torque += push[2]
-            if k == self.physics.substeps - 1:
-                rows_before_last = len(buf.int_buf()) // (3 * _WORD)
+            if k == last:
+                rows_before_last = arbiter_ints.num // 3
             step(raw_space, h)
             each_arbiter(raw_space, iterator, data)
         self.t += self.physics.dt
-        return self._observe(tool_velocity_before, w_before, rows_before_last, push)
+        return self._observe(rows_before_last, push)
 
-    def _tool_com_velocity(self) -> tuple[float, float]:
-        v = self.links[2].velocity_at_local_point(self._tool_com_local)
-        return v.x, v.y
-
-    def _contacts(self, rows_before_last: int, tcp: tuple[float, float]) -> tuple[np.ndarray, int, float]:
+    def _contacts(self, rows_before_last: int, tcp: tuple[float, float]) -> tuple[list[float], int, float]:
         """The tick's mean contact wrench on the tool (world, moment about the TCP), the number of
         contact points at its end, and the deepest penetration over all its substeps (m).
 
@@ -348,31 +395,31 @@ class Plant:
         # Plain floats (a tick has ~10 rows, where numpy's per-call overhead costs 5x a loop), summed
         # with math.fsum: Chipmunk lists arbiters in an order set by memory addresses, and only an
         # exactly rounded sum makes a trial independent of the process it runs in.
-        floats = memoryview(self._arbiter_buf.float_buf()).cast("d")
-        ints = memoryview(self._arbiter_buf.int_buf()).cast("P")
+        buf = self._arbiter_buf
+        n_floats = buf._float_arr.num
+        if n_floats == 0:
+            return [0.0, 0.0, 0.0], 0, 0.0
+        rows = zip(_ARBITER_INTS.iter_unpack(ffi.buffer(buf._int_arr.arr, _WORD * buf._int_arr.num)),
+                   _ARBITER_FLOATS.iter_unpack(ffi.buffer(buf._float_arr.arr, 8 * n_floats)))
         tool = self._tool_body_id
         j_y, j_z, torque = [], [], []  # torque about the world origin
         last_y, last_z, last_torque = [], [], []
         depth, count, line_contact_at_end = 0.0, 0, False
-        for row in range(len(ints) // 3):
-            n_points = ints[3 * row + 2]
+        for row, ((body_a, _, n_points), (iy, iz, ya1, za1, yb1, zb1, d1, ya2, za2, yb2, zb2, d2)) in enumerate(rows):
             if n_points == 0:
                 continue
-            f = 12 * row
-            sign = 1.0 if ints[3 * row] == tool else -1.0  # the impulse acts on body A
-            iy, iz = sign * floats[f], sign * floats[f + 1]
+            if body_a != tool:  # the impulse acts on body A
+                iy, iz = -iy, -iz
             if n_points == 1:
-                py, pz = (floats[f + 2] + floats[f + 4]) / 2, (floats[f + 3] + floats[f + 5]) / 2
-                deepest = floats[f + 6]
+                py, pz, deepest = (ya1 + yb1) / 2, (za1 + zb1) / 2, d1
             else:
-                py = (floats[f + 2] + floats[f + 4] + floats[f + 7] + floats[f + 9]) / 4
-                pz = (floats[f + 3] + floats[f + 5] + floats[f + 8] + floats[f + 10]) / 4
-                deepest = min(floats[f + 6], floats[f + 11])
+                py, pz, deepest = (ya1 + yb1 + ya2 + yb2) / 4, (za1 + zb1 + za2 + zb2) / 4, min(d1, d2)
             row_torque = py * iz - pz * iy
             j_y.append(iy)
             j_z.append(iz)
             torque.append(row_torque)
-            depth = max(depth, -deepest)
+            if -deepest > depth:
+                depth = -deepest
             if row >= rows_before_last:
                 count += n_points
                 last_y.append(iy)
@@ -380,14 +427,14 @@ class Plant:
                 last_torque.append(row_torque)
                 line_contact_at_end |= n_points == 2
         if not j_y:
-            return np.zeros(3), 0, 0.0
+            return [0.0, 0.0, 0.0], 0, 0.0
         force_y, force_z = math.fsum(j_y), math.fsum(j_z)
         moment = math.fsum(torque) - (tcp[0] * force_z - tcp[1] * force_y)
         if line_contact_at_end:
             midpoint = math.fsum(last_torque) - (tcp[0] * math.fsum(last_z) - tcp[1] * math.fsum(last_y))
             moment += (self._last_substep_moment(tcp) - midpoint) * self.physics.substeps
         dt = self.physics.dt
-        return np.array([force_y / dt, force_z / dt, moment / dt]), count, depth
+        return [force_y / dt, force_z / dt, moment / dt], count, depth
 
     def _last_substep_moment(self, tcp: tuple[float, float]) -> float:
         """The last substep's contact impulse moment about the TCP from each contact point's own
@@ -411,65 +458,57 @@ class Plant:
         self.links[2].each_arbiter(visit)
         return moment
 
-    def _wrist_wrench(self, contact: np.ndarray, axis: tuple[float, float, float, float],
-                      tool_velocity: tuple[tuple[float, float], tuple[float, float]], alpha: float
+    def _wrist_wrench(self, contact: list[float], cos: float, sin: float,
+                      before: tuple[float, float, float], after: tuple[float, float, float]
                       ) -> tuple[float, float, float]:
         """The wrench the tool exerts on the flange over the tick (world frame, moment about the
         flange), from the tool's momentum balance: m_t a_c = F_contact + m_t g + F_wrist->tool and
         I_t alpha = M_contact + M_wrist->tool, moments about the tool's centre of mass c.
 
-        ``axis`` is link 3's origin and direction (y, z, cos, sin); flange, tool COM and TCP lie on it."""
+        ``cos``, ``sin``: link 3's direction, on which flange, tool COM and TCP lie; ``before``,
+        ``after``: the tool's motion (``_tool_motion_of``) at the tick's start and end."""
         tool, dt = self.arm.tool, self.physics.dt
-        (vy0, vz0), (vy1, vz1) = tool_velocity
+        (vy0, vz0, w0), (vy1, vz1, w1) = before, after
         m = tool.mass_kg
         fy = m * (vy1 - vy0) / dt - contact[0]
         fz = m * (vz1 - vz0) / dt + m * self.arm.gravity_mps2 - contact[1]
-        _, _, cos, sin = axis
         com_to_tcp = tool.length_m - tool.com_m  # distances along the tool axis
         m_contact_c = contact[2] + com_to_tcp * (cos * contact[1] - sin * contact[0])
-        mx = tool.inertia_kgm2 * alpha - m_contact_c + tool.com_m * (cos * fz - sin * fy)
+        mx = tool.inertia_kgm2 * (w1 - w0) / dt - m_contact_c + tool.com_m * (cos * fz - sin * fy)
         return -fy, -fz, -mx
 
-    def _friction_torques(self, qd: np.ndarray) -> np.ndarray:
+    def _friction_torques(self, qd: list[float]) -> np.ndarray:
         """The last substep's friction torque on each joint (N m): the stiction motor's signed
         impulse over the substep, plus the viscous term."""
         tau_f = [0.0, 0.0, 0.0]
-        for i, motor, words in self._coulomb:
-            j_acc, magnitude = words[_MOTOR_JACC_WORD], lib.cpConstraintGetImpulse(motor._constraint)
-            if abs(abs(j_acc) - magnitude) > 1e-12 * max(1.0, magnitude):
-                raise RuntimeError("Chipmunk's cpSimpleMotor layout changed: update _MOTOR_JACC_WORD")
-            tau_f[i] = -j_acc / self._h  # the motor's impulse on its first body, the child link
+        for i, words in self._coulomb:
+            tau_f[i] = -words[_MOTOR_JACC_WORD] / self._h  # the motor's impulse on its first body, the child link
         for i, damping in self._viscous:
             tau_f[i] -= damping * qd[i]
         return np.array(tau_f)
 
-    def _observe(self, tool_velocity_before: tuple[float, float], w_before: float,
-                 rows_before_last: int, push: tuple[float, float, float] | None) -> PlantState:
-        l1, l2, l3 = self.links
-        a1, a2, a3 = l1.angle, l2.angle, l3.angle
-        w1, w2, w3 = l1.angular_velocity, l2.angular_velocity, l3.angular_velocity
-        q = np.array([a1, a2 - a1, a3 - a2])
-        qd = np.array([w1, w2 - w1, w3 - w2])
-        self._q = q
-        origin = l3.position
+    def _observe(self, rows_before_last: int, push: tuple[float, float, float] | None) -> PlantState:
+        links = self._read_links()
+        a1, a2, a3, w1, w2, w3 = links[2], links[8], links[14], links[5], links[11], links[17]
+        self._q = q = [a1, a2 - a1, a3 - a2]
+        qd = [w1, w2 - w1, w3 - w2]
         cos, sin = math.cos(a3), math.sin(a3)
         reach = self._tcp_local[0]
-        tcp = (origin.x + reach * cos, origin.y + reach * sin)
+        tcp = (links[12] + reach * cos, links[13] + reach * sin)
         contact, count, depth = self._contacts(rows_before_last, tcp)
         if push is not None:
-            contact = contact + push
-        tool_velocity = (tool_velocity_before, self._tool_com_velocity())
-        wy, wz, wm = self._wrist_wrench(
-            contact, (origin.x, origin.y, cos, sin), tool_velocity, (w3 - w_before) / self.physics.dt)
+            contact = [c + p for c, p in zip(contact, push)]
+        before, self._tool_motion = self._tool_motion, self._tool_motion_of(links)
+        wy, wz, wm = self._wrist_wrench(contact, cos, sin, before, self._tool_motion)
         reported, saturated = self.sensor.read((cos * wy + sin * wz, -sin * wy + cos * wz, wm))
         return PlantState(
             t=self.t,
-            q=q,
-            qd=qd,
+            q=np.array(q),
+            qd=np.array(qd),
             tau=self._tau,
             tau_friction=self._friction_torques(qd),
             ee=np.array([tcp[0], tcp[1], a3]),
-            contact_wrench=contact,
+            contact_wrench=np.array(contact),
             wrist_wrench_world=np.array([wy, wz, wm]),
             wrench_sensor=reported,
             sensor_saturated=saturated,

@@ -57,7 +57,7 @@ class WristSensor:
         self._rng = np.random.default_rng(seed)
         self._noise = np.empty((0, 3))
         self._next = 0
-        self._filtered: list[float] | None = None
+        self._filtered: tuple[float, float, float] | None = None
 
     def _draw_noise(self) -> list[float]:
         if self._next == len(self._noise):
@@ -68,17 +68,14 @@ class WristSensor:
         return sample
 
     def read(self, true_wrench) -> tuple[np.ndarray, bool]:
+        w0, w1, w2 = true_wrench
         if self._filtered is None:
-            self._filtered = [float(v) for v in true_wrench]  # the filter starts settled
+            f0, f1, f2 = float(w0), float(w1), float(w2)  # the filter starts settled
         else:
-            a, f = self._alpha, self._filtered
-            for i in range(3):
-                f[i] += a * (true_wrench[i] - f[i])
-        noise, bias, limit = self._draw_noise(), self.params.bias, self.params.range_
-        reported, saturated = [0.0, 0.0, 0.0], False
-        for i in range(3):
-            raw = self._filtered[i] + bias[i] + noise[i]
-            clipped = min(max(raw, -limit[i]), limit[i])
-            saturated |= clipped != raw
-            reported[i] = clipped
-        return np.array(reported), saturated
+            a, (f0, f1, f2) = self._alpha, self._filtered
+            f0, f1, f2 = f0 + a * (w0 - f0), f1 + a * (w1 - f1), f2 + a * (w2 - f2)
+        self._filtered = (f0, f1, f2)
+        (n0, n1, n2), (b0, b1, b2), (l0, l1, l2) = self._draw_noise(), self.params.bias, self.params.range_
+        r0, r1, r2 = f0 + b0 + n0, f1 + b1 + n1, f2 + b2 + n2
+        c0, c1, c2 = min(max(r0, -l0), l0), min(max(r1, -l1), l1), min(max(r2, -l2), l2)
+        return np.array([c0, c1, c2]), c0 != r0 or c1 != r1 or c2 != r2
