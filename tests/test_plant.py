@@ -187,6 +187,26 @@ def test_free_swing_conserves_energy():
     assert drift / peak_kinetic < 0.01
 
 
+def test_a_joint_driven_into_its_limit_stops_there_and_leaves_it_freely():
+    """Gravity compensated, the wrist pushed at 2 N m towards +: it swings into its limit and rests
+    on it within 1 mrad and 1 mrad/s. Pushed back, it leaves the limit without sticking to it."""
+    model = model_of(FRICTIONLESS)
+    plant = Plant(FRICTIONLESS, OUT_OF_REACH, np.array([0.3, 1.2, 1.5]))
+    q_max = FRICTIONLESS.q_max_rad[2]
+
+    def push(torque: float):
+        q, _ = plant.joint_state()
+        return plant.step(gravity(model, q) + np.array([0.0, 0.0, torque]))
+
+    for _ in range(1500):
+        state = push(2.0)
+    print(f"wrist at {state.q[2]:.5f} rad against a limit of {q_max:.5f}")
+    assert abs(state.q[2] - q_max) < 1e-3 and abs(state.qd[2]) < 1e-3
+    for _ in range(100):
+        state = push(-2.0)
+    assert state.q[2] < q_max - 0.1 and state.qd[2] < -1.0
+
+
 @pytest.mark.parametrize(
     "build, field",
     [
