@@ -417,3 +417,27 @@ def test_batch_writer_writes_the_same_bytes_as_add_message(tmp_path, signals):
         sink.finish()
         files.append(path.read_bytes())
     assert files[0] == files[1]
+
+
+def test_chunks_are_zstd_at_the_sinks_level_and_the_library_is_left_as_it_was(tmp_path, signals):
+    import mcap.writer
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    from trials.mcap_sink import CHUNK_ZSTD_LEVEL
+
+    library_zstd = mcap.writer.zstandard
+    path = tmp_path / "level.mcap"
+    sink = McapSink(path, METADATA, GEOMETRY["environment"])
+    sink.write_block(TickBlock.from_ticks(make_ticks(signals)[:300], 0))
+    sink.finish()
+    assert mcap.writer.zstandard is library_zstd
+    with open(path, "rb") as stream:
+        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    assert len(chunks) == 2 and all(c.compression == "zstd" for c in chunks)
+    for chunk in chunks:
+        raw = zstandard.ZstdDecompressor().decompress(chunk.data)
+        assert len(raw) == chunk.uncompressed_size
+        assert chunk.data == zstandard.ZstdCompressor(level=CHUNK_ZSTD_LEVEL).compress(raw)
+        assert chunk.data != zstandard.compress(raw)  # the library default would differ

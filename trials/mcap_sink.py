@@ -18,7 +18,8 @@ topics, and its message indexes another ~4 us a tick. ``_BatchWriter.add_message
 whole chunk's messages in a few C-level passes and produces the same bytes (tests compare the
 files); it relies on the private chunk builder and statistics of mcap 1.6.0's writer (pinned
 in pyproject.toml) and falls back to ``add_message`` on any other version. Messages are
-serialised with one ``orjson.dumps`` per chunk (see ``_dumps_flat_objects``).
+serialised with one ``orjson.dumps`` per chunk (see ``_dumps_flat_objects``). Chunks are
+compressed at zstd level 1 (``CHUNK_ZSTD_LEVEL``), see ``_chunk_compression``.
 """
 
 from __future__ import annotations
@@ -26,13 +27,16 @@ from __future__ import annotations
 import os
 import struct
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from itertools import repeat
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
+import mcap.writer as mcap_writer
 import numpy as np
 import orjson
+import zstandard
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 from mcap.writer import __version__ as MCAP_VERSION
@@ -56,6 +60,36 @@ _IDENTITY_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
                   "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
 _FOREVER = {"sec": 0, "nsec": 0}
 LINE_STRIP, LINE_LOOP = 0, 1
+# On these JSON chunks level 1 is both faster and tighter than the library's default level 3:
+# 1.7 against 4.2 us of compression a tick, 3.7:1 against 3.1:1 (measured on a peg trial's log).
+CHUNK_ZSTD_LEVEL = 1
+
+
+class _LeveledZstd:
+    """Stands in for the ``zstandard`` module inside mcap's writer while it finishes a chunk: it
+    calls ``zstandard.compress(data)``, at the default level, and takes no level of its own."""
+
+    def __init__(self, level: int) -> None:
+        self._compressor = zstandard.ZstdCompressor(level=level)
+
+    def compress(self, data: bytes) -> bytes:
+        return self._compressor.compress(data)
+
+
+_CHUNK_ZSTD = _LeveledZstd(CHUNK_ZSTD_LEVEL)
+
+
+@contextmanager
+def _chunk_compression() -> Iterator[None]:
+    """Chunks finished inside this block are compressed at ``CHUNK_ZSTD_LEVEL`` (the frames are
+    ordinary zstd; any reader takes them). Without it, or if a later mcap compresses otherwise,
+    chunks are still valid, only compressed at the library's level."""
+    saved = mcap_writer.zstandard
+    mcap_writer.zstandard = _CHUNK_ZSTD
+    try:
+        yield
+    finally:
+        mcap_writer.zstandard = saved
 
 
 class _PackedMessageIndex(MessageIndex):
@@ -231,7 +265,8 @@ class McapSink:
             self._writer.add_metadata("trial", encoded_metadata)
             self._writer.add_messages([self.channels[tp.SCENE]], [0],
                                       [environment_scene(environment)])
-            self._writer.flush()
+            with _chunk_compression():
+                self._writer.flush()
         except BaseException:
             self._file.close()
             self.path.unlink(missing_ok=True)
@@ -276,7 +311,8 @@ class McapSink:
                 channels.insert(at, scene_channel)
                 times.insert(at, ns)
         self._writer.add_messages(channels, times, payloads)
-        self._writer.flush()
+        with _chunk_compression():
+            self._writer.flush()
 
     def _scene_rows(self, block: TickBlock) -> dict[int, list[list[float]]]:
         """Rows of the block that carry a Foxglove arm frame: every scene_every-th tick."""
@@ -290,7 +326,8 @@ class McapSink:
 
     def finish(self) -> None:
         """Write summary and footer, and close the file (flushed and fsynced)."""
-        self._writer.finish()
+        with _chunk_compression():
+            self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
