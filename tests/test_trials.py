@@ -17,7 +17,8 @@ from mcap.reader import make_reader
 from analysis.logs import read_trial
 from trials.batch import read_index, run_batch
 from trials.params import TrialParams
-from trials.runner import run_trial, trial_is_complete, trial_paths
+from trials.rundir import trial_is_complete, trial_paths
+from trials.runner import run_trial
 from trials.spec import SpecError, load, parse
 
 SHORT = """

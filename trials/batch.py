@@ -20,13 +20,13 @@ import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
 import polars as pl
 
+from . import pool
 from .params import TrialParams
-from .runner import run_trial, trial_is_complete, trial_paths
+from .rundir import trial_is_complete, trial_paths
 from .spec import Spec, SpecError, parse
 
 EXECUTORS = ("local", "ray")
@@ -93,6 +93,8 @@ def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], d
 
 
 def _run_one(params: TrialParams, rundir: str, spawn: bool) -> dict:
+    from .runner import run_trial  # in a worker: already imported by the fork server
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides about Ctrl-C
     return run_trial(params, Path(rundir), spawn=spawn)
 
@@ -132,26 +134,24 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
 
 def _run_local(todo, rundir, workers, address, spawn, record) -> None:
     if workers == 1:
+        from .runner import run_trial
+
         for params in todo:
             record(run_trial(params, rundir, spawn=spawn))
         return
-    # forkserver: workers fork from a clean server that has the runner's imports loaded once (spawn
-    # re-imports rerun, pymunk and polars per worker; a plain fork would copy polars' thread pool)
-    context = get_context("forkserver")
-    context.set_forkserver_preload(["trials.runner"])
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=context)
+    executor = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=pool.context())
     try:
-        pending = {pool.submit(_run_one, params, str(rundir), spawn) for params in todo}
+        pending = {executor.submit(_run_one, params, str(rundir), spawn) for params in todo}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
                 record(future.result())
     except BaseException:
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in list((getattr(pool, "_processes", None) or {}).values()):
+        executor.shutdown(wait=False, cancel_futures=True)
+        for process in list((getattr(executor, "_processes", None) or {}).values()):
             process.terminate()
         raise
-    pool.shutdown()
+    executor.shutdown()
 
 
 def _run_ray(todo, rundir, workers, address, spawn, record) -> None:

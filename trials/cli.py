@@ -75,6 +75,12 @@ def _boolean(text: str) -> bool:
 
 
 def _run(args) -> int:
+    import os
+
+    if args.executor == "local" and (args.workers or os.cpu_count() or 1) > 1:
+        from . import pool
+
+        pool.start_early()  # its imports overlap ours
     from tqdm import tqdm
 
     from .batch import EXECUTORS, run_batch

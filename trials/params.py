@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields
 
-from controllers import CONTROLLERS
 
 SCENES = ("peg", "plate")
 
@@ -64,6 +63,8 @@ class TrialParams:
                 raise ValueError(f"spec field {f.name} must be a {expected.__name__}, got {value!r}")
             if expected is float and not math.isfinite(value):
                 raise ValueError(f"spec field {f.name} must be finite, got {value!r}")
+        from controllers import CONTROLLERS  # here, so that the command line starts without numpy
+
         if self.controller not in CONTROLLERS:
             raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if self.scene not in SCENES:

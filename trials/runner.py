@@ -22,6 +22,7 @@ from sim2d import Plant
 from .loop import run_loop
 from .params import TrialParams
 from .recorder import Tick, TrialRecorder
+from .rundir import trial_paths
 from .tasks import TrialSetup, build, make_controller
 
 RUNAWAY_RAD_S = 50.0  # far beyond any commanded motion: a blown-up simulation or controller
@@ -63,11 +64,6 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
         "software": software_versions(),
         "seed": setup.params.seed,
     }
-
-
-def trial_paths(rundir: Path, trial_id: str) -> tuple[Path, Path]:
-    folder = Path(rundir) / "trials"
-    return folder / f"{trial_id}.mcap", folder / f"{trial_id}.rrd"
 
 
 def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, spawn: bool = False) -> dict:
@@ -127,16 +123,4 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
     return row
 
 
-def trial_is_complete(mcap_path: Path) -> bool:
-    """A final-named log that still reads to its summary: a truncated copy is not done."""
-    from mcap.reader import make_reader
-
-    try:
-        with open(mcap_path, "rb") as stream:
-            summary = make_reader(stream).get_summary()
-    except Exception:
-        return False
-    return summary is not None and summary.statistics is not None and summary.statistics.message_count > 0
-
-
-__all__ = ["run_trial", "trial_is_complete", "trial_paths", "TrialFailed"]
+__all__ = ["run_trial", "TrialFailed"]
