@@ -2,9 +2,14 @@
 
 - ``trial_rtf``: simulated seconds per wall second for one peg trial with full logging;
 - ``logging_overhead_ratio``: that trial's wall time with MCAP + Rerun logging over the same trial
-  without (measured back to back, alternating, best of 3 each);
-- ``tick_us_full``: one control tick (plant + controller + logging), the mean over the logged trial;
-- ``speedup_2_workers``: an 8-trial batch on 1 worker over the same batch on 2 workers;
+  without (measured back to back, alternating, best of 5 each: the machine is shared);
+- ``tick_us_full``: one control tick (plant + controller + logging), the mean over the logged trial
+  (its whole wall time, set-up and file closing included, over its ticks);
+- ``speedup_2_workers``: an 8-trial batch as a user runs it, ``forcelab run SPEC --workers 1``
+  over ``--workers 2``, whole commands (interpreter start, imports and exit included), alternating,
+  best of 2 each;
+- ``speedup_2_workers_in_process``: the same batch through ``run_batch`` in this already warm
+  process, where only the 2-worker side pays for starting its pool (~0.6 s of imports);
 - ``paper_grid_s``: the whole ``paper`` preset (64 trials) on all cores, wall seconds.
 Targets: tick_us_full <= 150, logging_overhead_ratio <= 1.3, speedup_2_workers >= 1.8,
 paper_grid_s <= 60. Run: ``python benchmarks/batch.py``.
@@ -13,6 +18,9 @@ paper_grid_s <= 60. Run: ``python benchmarks/batch.py``.
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -37,11 +45,18 @@ def timed(function) -> float:
     return time.perf_counter() - started
 
 
+def forcelab_run(spec: Path, out: Path, workers: int) -> float:
+    """Wall seconds of one whole ``forcelab run`` command into a fresh ``out``."""
+    shutil.rmtree(out, ignore_errors=True)
+    command = [sys.executable, "-m", "trials.cli", "run", str(spec), "--out", str(out), "--workers", str(workers)]
+    return timed(lambda: subprocess.run(command, check=True, capture_output=True))
+
+
 def main() -> None:
     scratch = Path(tempfile.mkdtemp(prefix="forcelab-bench-"))
     params = TrialParams(scene="peg", controller="impedance_inner", clearance_mm=0.5)
     logged, bare, ticks = [], [], 0
-    for k in range(3):
+    for k in range(5):
         row = {}
         logged.append(timed(lambda: row.update(run_trial(params, scratch / f"logged{k}"))))
         bare.append(timed(lambda: run_trial(params, None, record=False)))
@@ -51,10 +66,20 @@ def main() -> None:
     print(f"logging_overhead_ratio {min(logged) / min(bare):.3f} ratio")
     print(f"tick_us_full {min(logged) / ticks * 1e6:.1f} us")
     print(f"tick_us_unlogged {min(bare) / ticks * 1e6:.1f} us")
+
+    spec_path = scratch / "eight.toml"
+    spec_path.write_text(EIGHT)
+    one, two = [], []
+    for _ in range(2):
+        one.append(forcelab_run(spec_path, scratch / "cli-one", 1))
+        two.append(forcelab_run(spec_path, scratch / "cli-two", 2))
+    print(f"speedup_2_workers {min(one) / min(two):.2f} ratio")
+    print(f"batch_8_trials_s {min(one):.2f} {min(two):.2f} s_1_worker_2_workers")
     spec = parse(EIGHT)
-    one = timed(lambda: run_batch(spec, scratch / "one", workers=1))
-    two = timed(lambda: run_batch(spec, scratch / "two", workers=2))
-    print(f"speedup_2_workers {one / two:.2f} ratio")
+    one_in = timed(lambda: run_batch(spec, scratch / "one", workers=1))
+    two_in = timed(lambda: run_batch(spec, scratch / "two", workers=2))
+    print(f"speedup_2_workers_in_process {one_in / two_in:.2f} ratio")
+
     paper = timed(lambda: run_batch(load("paper"), scratch / "paper", workers=os.cpu_count()))
     print(f"paper_grid_s {paper:.1f} s")
     print(f"cores {os.cpu_count()} count")
