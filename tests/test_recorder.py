@@ -441,3 +441,11 @@ def test_chunks_are_zstd_at_the_sinks_level_and_the_library_is_left_as_it_was(tm
         assert len(raw) == chunk.uncompressed_size
         assert chunk.data == zstandard.ZstdCompressor(level=CHUNK_ZSTD_LEVEL).compress(raw)
         assert chunk.data != zstandard.compress(raw)  # the library default would differ
+
+
+def test_scene_views_frame_the_fixture_with_z_drawn_up():
+    from trials.rerun_sink import _view_bounds
+
+    (bounds,) = _view_bounds(np.array([[0.55, 0.25], [0.62, 0.35]]), 0.01).range.as_arrow_array().to_pylist()
+    assert bounds["x_range"] == pytest.approx([0.54, 0.63])  # Y across
+    assert bounds["y_range"] == pytest.approx([-0.36, -0.24])  # Z up: the view's y is -Z

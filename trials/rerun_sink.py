@@ -65,8 +65,30 @@ _POSE_UNITS = {"y": "m", "z": "m", "theta": "rad"}
 _FORCE_UNITS = {"fy": "N", "fz": "N", "mx": "N*m"}
 
 
-def generate_blueprint() -> rrb.Blueprint:
-    """The default layout: the 2D scene, then pose, wrench and (selection, torques, contact)."""
+WORKSPACE_MARGIN_M = 0.15  # room for the elbow, above the fixture
+CONTACT_MARGIN_M = 0.015
+
+
+def _view_bounds(points_yz: np.ndarray, margin_m: float) -> rrb.VisualBounds2D:
+    """The 2D view's visible range around world (Y, Z) points: the view draws Z as -y
+    (``scene/world`` reflects it)."""
+    (y0, z0), (y1, z1) = points_yz.min(axis=0) - margin_m, points_yz.max(axis=0) + margin_m
+    return rrb.VisualBounds2D(x_range=[y0, y1], y_range=[-z1, -z0])
+
+
+def generate_blueprint(environment: Mapping[str, Sequence[Sequence[float]]]) -> rrb.Blueprint:
+    """The default layout: the scene twice (the whole arm, and the environment close up, where the
+    contact happens), then pose, wrench and (selection, torques, contact)."""
+    fixture = np.concatenate([np.asarray(v, dtype=np.float64).reshape(-1, 2) for v in environment.values()]
+                             or [np.zeros((1, 2))])
+    workspace = np.vstack((fixture, [[0.0, 0.0]]))  # the arm's base is at the world origin
+    scene = rrb.Vertical(
+        rrb.Spatial2DView(origin=SCENE, name="workspace (Y right, Z up) [m]",
+                          visual_bounds=_view_bounds(workspace, WORKSPACE_MARGIN_M)),
+        rrb.Spatial2DView(origin=SCENE, name="contact, close up [m]",
+                          visual_bounds=_view_bounds(fixture, CONTACT_MARGIN_M)),
+        name="scene",
+    )
     pose = [rrb.TimeSeriesView(origin=POSE[a], name=f"{a} [{u}]: actual, X_d, X_r")
             for a, u in _POSE_UNITS.items()]
     force = [rrb.TimeSeriesView(origin=FORCE[a], name=f"{a} [{u}]: sensor, contact")
@@ -79,7 +101,7 @@ def generate_blueprint() -> rrb.Blueprint:
     ]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(origin=SCENE, name="scene (Y right, Z up) [m]"),
+            scene,
             rrb.Vertical(*pose, name="pose"),
             rrb.Vertical(*force, name="wrench"),
             rrb.Vertical(*other, name="selection, torques, contact"),
@@ -98,7 +120,7 @@ class RerunSink:
                  spawn: bool = False) -> None:
         self.path = Path(path)
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
-        blueprint = generate_blueprint()
+        blueprint = generate_blueprint(environment)
         if spawn:
             rr.spawn(connect=False)
             self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(),
