@@ -449,3 +449,19 @@ def test_scene_views_frame_the_fixture_with_z_drawn_up():
     (bounds,) = _view_bounds(np.array([[0.55, 0.25], [0.62, 0.35]]), 0.01).range.as_arrow_array().to_pylist()
     assert bounds["x_range"] == pytest.approx([0.54, 0.63])  # Y across
     assert bounds["y_range"] == pytest.approx([-0.36, -0.24])  # Z up: the view's y is -Z
+
+
+def test_foxglove_scene_messages_are_valid_against_foxgloves_own_schema(recorded):
+    """Every /scene message against the official foxglove.SceneUpdate JSON schema (tests/data)."""
+    import jsonschema
+
+    official = orjson.loads((Path(__file__).parent / "data" / "foxglove.SceneUpdate.schema.json").read_bytes())
+    validator = jsonschema.validators.validator_for(official)(official)
+    with open(recorded[0], "rb") as f:
+        messages = [(schema.name, orjson.loads(m.data))
+                    for schema, _, m in make_reader(f).iter_messages(topics=["/scene"])]
+    assert len(messages) == 1 + N_TICKS // 10
+    for name, message in messages:
+        assert name == official["title"] == "foxglove.SceneUpdate"
+        errors = [e.message for e in validator.iter_errors(message)]
+        assert not errors, errors[:3]
