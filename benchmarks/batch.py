@@ -10,7 +10,9 @@
   best of 2 each;
 - ``speedup_2_workers_in_process``: the same batch through ``run_batch`` in this already warm
   process, where only the 2-worker side pays for starting its pool (~0.6 s of imports);
-- ``paper_grid_s``: the whole ``paper`` preset (64 trials) on all cores, wall seconds.
+- ``paper_grid_s``: the whole ``paper`` preset (64 trials) on all cores, wall seconds;
+- ``speedup_2_workers_paper_grid``: that preset on 1 worker over 2 workers, in process: the
+  executor's parallel efficiency once start-up is a small part of the batch.
 Targets: tick_us_full <= 150, logging_overhead_ratio <= 1.3, speedup_2_workers >= 1.8,
 paper_grid_s <= 60. Run: ``python benchmarks/batch.py``.
 """
@@ -82,6 +84,9 @@ def main() -> None:
 
     paper = timed(lambda: run_batch(load("paper"), scratch / "paper", workers=os.cpu_count()))
     print(f"paper_grid_s {paper:.1f} s")
+    paper_one = timed(lambda: run_batch(load("paper"), scratch / "paper-one", workers=1))
+    paper_two = timed(lambda: run_batch(load("paper"), scratch / "paper-two", workers=2))
+    print(f"speedup_2_workers_paper_grid {paper_one / paper_two:.2f} ratio")
     print(f"cores {os.cpu_count()} count")
 
 
