@@ -160,6 +160,28 @@ def test_a_batch_killed_half_way_resumes_to_the_same_result(tmp_path):
     assert run_payloads(killed) == run_payloads(tmp_path / "whole")
 
 
+def test_ctrl_c_stops_the_pool_keeping_only_complete_logs_under_final_names(tmp_path):
+    spec_path = tmp_path / "short.toml"
+    spec_path.write_text(SHORT)
+    out = tmp_path / "interrupted"
+    command = [sys.executable, "-m", "trials.cli", "run", str(spec_path), "--out", str(out), "--workers", "2"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "index.parquet").exists():
+        time.sleep(0.01)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "interrupted; completed trials are kept" in stderr
+    done = read_index(out)
+    assert 1 <= len(done) < 4, "the interrupt came too late to test"
+    for mcap in (out / "trials").glob("*.mcap"):
+        assert trial_is_complete(mcap) and mcap.with_suffix(".rrd").exists(), mcap.name
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert f"{len(done)} already done" in result.stdout and len(read_index(out)) == 4
+
+
 def test_a_different_spec_is_refused_unless_forced(tmp_path):
     run_batch(parse(SHORT), tmp_path, workers=1)
     other = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
