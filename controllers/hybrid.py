@@ -43,6 +43,16 @@ def selection_diagonal(level: int, steps: int, force_axes) -> list:
     return [1.0 - fraction if f else 1.0 for f in force_axes]
 
 
+def force_subspace(s: list, f_e: list) -> list:
+    """(I - S) F_e: the share of the contact wrench that hybrid impedance compensates (J^T F_e).
+    Along a position-controlled axis the contact force is left to the position loop: compensated
+    there too, the measured (lagged) wall friction on the plate's Z axis fed back as a push of its
+    own and became a ~10 Hz limit cycle of 0.12 mm RMS at every tilt; with (I - S) F_e, 0.0 mm.
+    eq. 15 keeps the full J^T F_e: it has no integral action, and there the uncompensated friction's
+    coupling through M_x left 8.4 instead of 10 N on the wall (tests/test_controllers.py)."""
+    return [(1.0 - s[i]) * f_e[i] for i in range(3)]
+
+
 def position_acceleration(ref: Ref, x, x_rate, kp, kd) -> list:
     """eq. 14: a_T = Xd'' + Kpp (Xd - X) + Kdp (Xd' - X')."""
     return [ref.xdd[i] + kp[i] * (ref.x[i] - x[i]) + kd[i] * (ref.xd[i] - x_rate[i]) for i in range(3)]
@@ -102,7 +112,8 @@ class HybridImpedance(_Hybrid):
         Md (Xd'' - Xr'') + Bd (Xd' - Xr') = F_e - F_d,   a_F = Xr'' + Kp (Xr - X) + Kd_i (Xr' - X'),
 
     so the force settles at F_d without any force derivative. X_r starts at the tool's pose when
-    the switch begins. Outputs: torques (N m), X_r (= X_d on position axes), diag(S)."""
+    the switch begins; F_e is compensated in the force subspace only (``force_subspace``; the paper
+    does not print this law's torque). Outputs: torques (N m), X_r (= X_d on position axes), diag(S)."""
 
     id = "hybrid_impedance"
     default_gains = HybridImpedanceGains()
@@ -112,7 +123,7 @@ class HybridImpedance(_Hybrid):
         level, origin, s, a_t = self.switched_position_law(state, t, d, x_rate, ref, f_e)
         kp, kd = self._kpp, self._kdp
         if level == 0:
-            return computed_torque(d, a_t, f_e), ref.x, s, None
+            return computed_torque(d, a_t, force_subspace(s, f_e)), ref.x, s, None
         x_r = d.x if state.x_r is None else state.x_r
         xd_r = x_rate if state.xd_r is None else state.xd_r
         md, bd, dt = g.md_force, g.bd_force, self.dt
@@ -122,4 +133,4 @@ class HybridImpedance(_Hybrid):
         a = [s[i] * a_t[i] + (1.0 - s[i]) * (xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]))
              for i in range(3)]
         x_logged = [x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
-        return computed_torque(d, a, f_e), x_logged, s, (x_r, xd_r, level, origin)
+        return computed_torque(d, a, force_subspace(s, f_e)), x_logged, s, (x_r, xd_r, level, origin)

@@ -141,6 +141,19 @@ def test_with_friction_only_hybrid_impedance_keeps_the_force():
     assert abs(forces["hybrid_pf"] - 10.0) > 2 * abs(forces["hybrid_impedance"] - 10.0)
 
 
+def test_hybrid_impedance_holds_the_position_axis_still_against_wall_friction():
+    """Joint friction on, rigid wall, after the 30 mm slide along Z: the last second's Z error stays
+    within 20 um RMS and the force within 0.7 N RMS of its mean. Compensating the measured wall
+    friction on Z as well (J^T F_e in full) made a ~10 Hz limit cycle here: 99 um and 1.3 N."""
+    rows = press_and_slide("hybrid_impedance", WITH_FRICTION, Mount())[-1000:]
+    z_error = np.array([o.ee[1] - r.x[1] for r, c, o in rows])
+    force = np.array([-o.contact_wrench[0] for r, c, o in rows])
+    print(f"hybrid_impedance at rest on the wall: Z error std {z_error.std() * 1e6:.1f} um, "
+          f"force {force.mean():.2f} +- {force.std():.2f} N")
+    assert z_error.std() < 20e-6
+    assert force.std() < 0.7 and all(o.n_contacts > 0 for r, c, o in rows)
+
+
 def switch_transient(rows) -> float:
     """Peak contact force from the start of the selection switch to 0.2 s after its end."""
     s_force = np.array([c.selection[0] for r, c, o in rows])
