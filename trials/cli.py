@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
@@ -75,8 +76,6 @@ def _boolean(text: str) -> bool:
 
 
 def _run(args) -> int:
-    import os
-
     if args.executor == "local" and (args.workers or os.cpu_count() or 1) > 1:
         from . import pool
 
