@@ -452,16 +452,87 @@ def test_scene_views_frame_the_fixture_with_z_drawn_up():
 
 
 def test_foxglove_scene_messages_are_valid_against_foxgloves_own_schema(recorded):
-    """Every /scene message against the official foxglove.SceneUpdate JSON schema (tests/data)."""
+    """Every /scene message against the official foxglove.SceneUpdate JSON schema
+    (@foxglove/schemas 2.1.0, vendored in trials/schemas)."""
     import jsonschema
 
-    official = orjson.loads((Path(__file__).parent / "data" / "foxglove.SceneUpdate.schema.json").read_bytes())
+    from trials import topics
+
+    official = orjson.loads((Path(topics.__file__).parent / "schemas" / "foxglove.SceneUpdate.json").read_bytes())
     validator = jsonschema.validators.validator_for(official)(official)
     with open(recorded[0], "rb") as f:
-        messages = [(schema.name, orjson.loads(m.data))
+        messages = [(schema, orjson.loads(m.data))
                     for schema, _, m in make_reader(f).iter_messages(topics=["/scene"])]
     assert len(messages) == 1 + N_TICKS // 10
-    for name, message in messages:
-        assert name == official["title"] == "foxglove.SceneUpdate"
+    for schema, message in messages:
+        assert schema.name == official["title"] == "foxglove.SceneUpdate"
+        assert orjson.loads(schema.data) == official
         errors = [e.message for e in validator.iter_errors(message)]
         assert not errors, errors[:3]
+
+
+def foxglove_datatypes(schema: dict, type_name: str, key_path: tuple = ()) -> dict[str, list]:
+    """What Foxglove makes of a channel's JSON Schema: a port of the rules of its parser
+    (foxglove/studio, packages/mcap-support/src/parseJsonSchema.ts), raising where it throws.
+    Returns {type name: [(field, kind)]}."""
+    if schema.get("type") != "object":
+        raise ValueError(f'expected "type": "object" for {type_name}')
+    if not isinstance(schema.get("properties"), dict):  # Object.entries(undefined) throws
+        raise ValueError(f"{type_name} has no properties")
+    types: dict[str, list] = {type_name: []}
+    for name, field in schema["properties"].items():
+        path, nested = ".".join((*key_path, name)), f"{type_name}.{name}"
+        if isinstance(field.get("oneOf"), list):  # enums only
+            if not all(type(a.get("const")) in (int, float) for a in field["oneOf"]):
+                raise ValueError(f"{path}: oneOf alternatives must have number values")
+            types[type_name].append((name, "enum"))
+            continue
+        kind = field.get("type")
+        if kind == "array":
+            item = field.get("items", {})
+            if item.get("type") == "object":
+                types.update(foxglove_datatypes(item, nested, (*key_path, name)))
+            elif item.get("type") not in ("boolean", "string", "number", "integer"):
+                raise ValueError(f"unsupported type {item.get('type')!r} for array item {path}")
+        elif kind == "object":
+            types.update(foxglove_datatypes(field, nested, (*key_path, name)))
+        elif kind not in ("boolean", "string", "number", "integer"):
+            raise ValueError(f"unsupported type {kind!r} for {path}")
+        types[type_name].append((name, kind))
+    return types
+
+
+def test_foxglove_can_parse_every_channels_schema(recorded):
+    """Foxglove builds each channel's datatypes from the schema stored with it, and a channel
+    whose schema it cannot parse does not show (an untyped object array in /scene's did)."""
+    with open(recorded[0], "rb") as f:
+        summary = make_reader(f).get_summary()
+    parsed = {summary.schemas[c.schema_id].name: foxglove_datatypes(
+        orjson.loads(summary.schemas[c.schema_id].data), summary.schemas[c.schema_id].name)
+        for c in summary.channels.values()}
+    assert set(parsed) == set(SCHEMA_NAMES.values())
+    assert ("lines", "array") in parsed["foxglove.SceneUpdate"]["foxglove.SceneUpdate.entities"]
+    assert parsed["forcelab.JointState"]["forcelab.JointState"][0] == ("q", "array")
+    with pytest.raises(ValueError, match="has no properties"):
+        foxglove_datatypes({"type": "object", "properties": {"cubes": {"type": "array", "items": {"type": "object"}}}},
+                           "bad")
+
+
+def test_every_message_is_valid_against_the_schema_in_its_own_file(recorded):
+    """What a generic MCAP tool does with the file: check each message against the jsonschema
+    stored with its channel."""
+    import jsonschema
+
+    validators: dict[int, jsonschema.protocols.Validator] = {}
+    counts: dict[str, int] = {}
+    with open(recorded[0], "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if schema.id not in validators:
+                body = orjson.loads(schema.data)
+                cls = jsonschema.validators.validator_for(body)
+                cls.check_schema(body)
+                validators[schema.id] = cls(body)
+            errors = [e.message for e in validators[schema.id].iter_errors(orjson.loads(message.data))]
+            assert not errors, (channel.topic, errors[:3])
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    assert set(counts) == set(SCHEMA_NAMES) and counts["/ee"] == N_TICKS

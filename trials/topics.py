@@ -23,6 +23,7 @@ Foxglove point (x=0, y=Y, z=Z). Look at the scene along -x (from +x) to see Y to
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import orjson
@@ -139,114 +140,10 @@ TOPIC_SCHEMAS: dict[str, dict[str, Any]] = {
 
 
 # --- foxglove.SceneUpdate ------------------------------------------------------------------
-# Field names and titles follow the published Foxglove JSON Schemas (foxglove/schemas,
-# schemas/jsonschema/SceneUpdate.json). Foxglove recognises the message by its schema name;
-# this schema describes in full the parts forcelab fills (entities with line primitives) and
-# leaves the primitive kinds forcelab never sends as untyped object arrays.
-
-def _xyz(title: str, description: str, what: str) -> dict[str, Any]:
-    return {"title": title, "description": description, "type": "object",
-            "properties": {axis: _number(f"{axis} {what}") for axis in "xyz"}}
-
-
-def _time(title: str, description: str) -> dict[str, Any]:
-    return {"type": "object", "title": title, "description": description,
-            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0,
-                                                                 "maximum": 999_999_999}}}
-
-
-def _color(description: str) -> dict[str, Any]:
-    return {"title": "foxglove.Color", "description": description, "type": "object",
-            "properties": {c: _number(f"{name} value between 0 and 1") for c, name in
-                           (("r", "Red"), ("g", "Green"), ("b", "Blue"), ("a", "Alpha"))}}
-
-
-_POSE = {
-    "title": "foxglove.Pose", "description": "Origin of lines relative to reference frame",
-    "type": "object",
-    "properties": {
-        "position": _xyz("foxglove.Vector3", "Point denoting position in 3D space",
-                         "coordinate length"),
-        "orientation": {"title": "foxglove.Quaternion",
-                        "description": "Quaternion denoting orientation in 3D space",
-                        "type": "object",
-                        "properties": {c: _number(f"{c} value") for c in "xyzw"}},
-    },
-}
-
-_LINE_PRIMITIVE = {
-    "title": "foxglove.LinePrimitive",
-    "description": "A primitive representing a series of points connected by lines",
-    "type": "object",
-    "properties": {
-        "type": {"title": "foxglove.LineType", "description": "Drawing primitive to use for lines",
-                 "oneOf": [{"title": "LINE_STRIP", "const": 0}, {"title": "LINE_LOOP", "const": 1},
-                           {"title": "LINE_LIST", "const": 2}]},
-        "pose": _POSE,
-        "thickness": _number("Line thickness"),
-        "scale_invariant": {"type": "boolean", "description": "Whether `thickness` is in screen "
-                            "pixels (true) or world units (false)"},
-        "points": {"type": "array", "description": "Points along the line",
-                   "items": _xyz("foxglove.Point3", "A point representing a position in 3D "
-                                 "space", "coordinate position")},
-        "color": _color("Solid color to use for the whole line"),
-        "colors": {"type": "array", "items": _color("A color in RGBA format"),
-                   "description": "Per-point colors (empty: use `color`)"},
-        "indices": {"type": "array", "items": {"type": "integer", "minimum": 0},
-                    "description": "Indices into `points` (empty: no indexing)"},
-    },
-}
-
-
-def _unused(description: str) -> dict[str, Any]:
-    return {"type": "array", "items": {"type": "object"},
-            "description": description + " (always empty in forcelab logs)"}
-
-
-SCENE_UPDATE_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.SceneUpdate",
-    "description": "An update to the entities displayed in a 3D scene",
-    "type": "object",
-    "properties": {
-        "deletions": {"type": "array", "description": "Scene entities to delete", "items": {
-            "title": "foxglove.SceneEntityDeletion",
-            "description": "Command to remove previously published entities", "type": "object",
-            "properties": {
-                "timestamp": _time("time", "Timestamp of the deletion"),
-                "type": {"title": "foxglove.SceneEntityDeletionType",
-                         "oneOf": [{"title": "MATCHING_ID", "const": 0},
-                                   {"title": "ALL", "const": 1}]},
-                "id": {"type": "string", "description": "Identifier which must match if "
-                       "`type` is `MATCHING_ID`."},
-            }}},
-        "entities": {"type": "array", "description": "Scene entities to add or replace", "items": {
-            "title": "foxglove.SceneEntity",
-            "description": "A visual element in a 3D scene", "type": "object",
-            "properties": {
-                "timestamp": _time("time", "Timestamp of the entity"),
-                "frame_id": {"type": "string", "description": "Frame of reference"},
-                "id": {"type": "string", "description": "Identifier for the entity; replaces "
-                       "any prior entity on the same topic with the same `id`"},
-                "lifetime": _time("duration", "Length of time after which the entity is "
-                                  "removed; zero: until replaced or deleted"),
-                "frame_locked": {"type": "boolean", "description": "Whether the entity follows "
-                                 "`frame_id` as it moves"},
-                "metadata": {"type": "array", "description": "Additional user-provided metadata",
-                             "items": {"title": "foxglove.KeyValuePair", "type": "object",
-                                       "properties": {"key": {"type": "string"},
-                                                      "value": {"type": "string"}}}},
-                "arrows": _unused("Arrow primitives"),
-                "cubes": _unused("Cube primitives"),
-                "spheres": _unused("Sphere primitives"),
-                "cylinders": _unused("Cylinder primitives"),
-                "lines": {"type": "array", "items": _LINE_PRIMITIVE,
-                          "description": "Line primitives"},
-                "triangles": _unused("Triangle list primitives"),
-                "texts": _unused("Text primitives"),
-                "models": _unused("Model primitives"),
-            }}},
-    },
-}
+#: Foxglove's own JSON Schema of the message (schemas/README.md): Foxglove parses the schema stored
+#: with a channel into its datatypes, and rejects an object schema without ``properties``.
+SCENE_UPDATE_SCHEMA: dict[str, Any] = orjson.loads(
+    (Path(__file__).parent / "schemas" / "foxglove.SceneUpdate.json").read_bytes())
 
 
 def schema_bytes(schema: dict[str, Any]) -> bytes:
