@@ -95,6 +95,17 @@ class PlantState:
     max_penetration_m: float
 
 
+def _batched_reader(fields, iterator: str):
+    """(buffer, data, iterator) for reading ``fields`` of every arbiter or body in one call into
+    Chipmunk: pymunk.batch's own readers, minus their allocations on every call (~2 us each)."""
+    buffer = batch.Buffer()
+    data = ffi.new("pmBatchedData *")
+    data.fields = fields.value
+    data.floatArray = buffer._float_arr
+    data.intArray = buffer._int_arr
+    return buffer, data, ffi.addressof(lib, iterator)
+
+
 def _check_motor_layout() -> None:
     """Prove ``_MOTOR_JACC_WORD`` on a motor braking a spinning body: the word must hold the
     clamped impulse with the sign that slows the body, on this build of Chipmunk."""
@@ -145,19 +156,10 @@ class Plant:
         self._shape_count = 0
         self._build_arm()
         self._build_environment()
-        self._arbiter_buf = batch.Buffer()
-        # pymunk.batch.get_space_arbiters, minus its per-call allocations (~2 us each substep)
-        self._batch_data = ffi.new("pmBatchedData *")
-        self._batch_data.fields = _ARBITER_FIELDS.value
-        self._batch_data.floatArray = self._arbiter_buf._float_arr
-        self._batch_data.intArray = self._arbiter_buf._int_arr
-        self._batch_iterator = ffi.addressof(lib, "pmSpaceArbiterIteratorFuncBatched")
-        self._body_buf = batch.Buffer()
-        self._body_data = ffi.new("pmBatchedData *")
-        self._body_data.fields = _BODY_FIELDS.value
-        self._body_data.floatArray = self._body_buf._float_arr
-        self._body_data.intArray = self._body_buf._int_arr
-        self._body_iterator = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+        self._arbiter_buf, self._batch_data, self._batch_iterator = _batched_reader(
+            _ARBITER_FIELDS, "pmSpaceArbiterIteratorFuncBatched")
+        self._body_buf, self._body_data, self._body_iterator = _batched_reader(
+            _BODY_FIELDS, "pmSpaceBodyGetIteratorFuncBatched")
         ids = batch.Buffer()
         batch.get_space_bodies(space, batch.BodyFields.BODY_ID, ids)
         if list(memoryview(ids.int_buf()).cast("P"))[:N_JOINTS] != [b.id for b in self.links]:
