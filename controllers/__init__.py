@@ -6,13 +6,13 @@
 
 from __future__ import annotations
 
-from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, Task
+from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, SingularJacobian, Task
 from .gains import HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGains, JointPDGains, with_overrides
 from .hybrid import HybridImpedance, HybridPF, HybridPFAbrupt
 from .impedance import Impedance, ImpedanceInner
 from .joint_space import Implicit, JointPD
 from .model import ArmModel, with_model_error
-from .signals import Command, Reference, Sensed, contact_wrench_from_sensor
+from .signals import FAULT_CODES, Command, Reference, Sensed, contact_wrench_from_sensor
 
 _LAWS = {
     JointPD.id: (JointPD, JointPDGains()),
@@ -38,8 +38,8 @@ def make_controller(controller_id: str, model: ArmModel, task: Task, dt: float, 
 
 
 __all__ = [
-    "CONTROLLERS", "PEG_TASK", "PLATE_TASK", "ArmModel", "Command", "Controller", "ControllerState",
+    "CONTROLLERS", "FAULT_CODES", "PEG_TASK", "PLATE_TASK", "ArmModel", "Command", "Controller", "ControllerState",
     "HybridGains", "HybridImpedanceGains", "ImpedanceGains", "ImplicitGains", "JointPDGains",
-    "Reference", "Sensed", "Task", "contact_wrench_from_sensor", "default_gains", "make_controller",
+    "Reference", "Sensed", "SingularJacobian", "Task", "contact_wrench_from_sensor", "default_gains", "make_controller",
     "with_model_error", "with_overrides",
 ]

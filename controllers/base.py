@@ -101,8 +101,13 @@ def transpose_matvec(m: list, v: list) -> list:
             m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2]]
 
 
+class SingularJacobian(ArithmeticError):
+    """J(q) cannot be inverted at this pose (the arm at or near a singularity)."""
+
+
 def solve3(a: list, b: list) -> list:
-    """x with a x = b for a 3x3 ``a`` (Cramer's rule). Raises ZeroDivisionError when singular."""
+    """x with a x = b for a 3x3 ``a`` (Cramer's rule); ``a`` is always a Jacobian here. Raises
+    ``SingularJacobian`` when its determinant vanishes."""
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
     b0, b1, b2 = b
     c0 = a11 * a22 - a12 * a21
@@ -110,7 +115,7 @@ def solve3(a: list, b: list) -> list:
     c2 = a10 * a21 - a11 * a20
     det = a00 * c0 + a01 * c1 + a02 * c2
     if abs(det) < 1e-12:
-        raise ZeroDivisionError("singular Jacobian")
+        raise SingularJacobian(f"det J = {det:.3g}")
     return [(b0 * c0 + a01 * (a12 * b2 - b1 * a22) + a02 * (b1 * a21 - a11 * b2)) / det,
             (a00 * (b1 * a22 - a12 * b2) + b0 * c1 + a02 * (a10 * b2 - b1 * a20)) / det,
             (a00 * (a11 * b2 - b1 * a21) + a01 * (b1 * a20 - a10 * b2) + b0 * c2) / det]
@@ -157,28 +162,29 @@ class Controller:
     def step(self, state: ControllerState, sensed: Sensed, ref: Reference) -> tuple[Command, ControllerState]:
         q, qd, wrench = sensed.q.tolist(), sensed.qd.tolist(), sensed.wrench_sensor.tolist()
         if not math.isfinite(sum(q) + sum(qd)):
-            return self._hold(state, ref, "non-finite joint state"), state
+            return self._hold(state, ref, "non_finite_joint_state", False), state
         d = dynamics_lists(self.model, q, qd)
         x_rate = matvec(d.J, qd)
-        fault = ""
+        fault, clipped_reading = "", False
         if not math.isfinite(sum(wrench)):
-            fault = "non-finite wrench reading"  # hold the last filtered value
+            fault = "non_finite_wrench"  # hold the last filtered value
             raw = state.f_filtered if state.f_filtered is not None else [0.0, 0.0, 0.0]
         else:
             limit = self._range
-            if limit is not None and (abs(wrench[0]) > limit[0] or abs(wrench[1]) > limit[1]
-                                      or abs(wrench[2]) > limit[2]):
-                fault = "wrench reading beyond the sensor range"
+            # a saturated sensor reports its range exactly: a reading there is clipped, not measured
+            if limit is not None and (abs(wrench[0]) >= limit[0] or abs(wrench[1]) >= limit[1]
+                                      or abs(wrench[2]) >= limit[2]):
+                clipped_reading = True
                 wrench = [min(max(w, -r), r) for w, r in zip(wrench, limit)]
             raw = contact_wrench_from_sensor(self.model, d.x, wrench, self._tcp_accel(state, x_rate))
         f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
         r = Ref(ref.x.tolist(), ref.xd.tolist(), ref.xdd.tolist(), ref.f.tolist(), ref.fd.tolist(), ref.fdd.tolist())
         try:
             tau, x_r, selection, memory = self.law(state, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)
-        except ZeroDivisionError:
-            return self._hold(state, ref, "singular Jacobian"), state
+        except SingularJacobian:
+            return self._hold(state, ref, "singular_jacobian", clipped_reading), state
         if not math.isfinite(sum(tau)):
-            return self._hold(state, ref, "non-finite torque from the law"), state
+            return self._hold(state, ref, "non_finite_torque", clipped_reading), state
         m0, m1, m2 = self._tau_max
         t0, t1, t2 = tau
         clipped = [min(max(t0, -m0), m0), min(max(t1, -m1), m1), min(max(t2, -m2), m2)]
@@ -186,7 +192,8 @@ class Controller:
             memory = (state.x_r, state.xd_r, state.switch_level, state.switch_origin)
         state = ControllerState(f_e, *memory, clipped, x_rate)
         out = np.array((clipped, x_r, selection, f_e))  # one allocation for the four outputs
-        return Command(out[0], out[1], out[2], out[3], clipped != tau, fault), state
+        saturated = (clipped[0] != t0, clipped[1] != t1, clipped[2] != t2)
+        return Command(out[0], out[1], out[2], out[3], saturated, clipped_reading, fault), state
 
     def _tcp_accel(self, state: ControllerState, x_rate: list) -> list | None:
         """The TCP's acceleration over the last tick, from the change of J q' (None on the first)."""
@@ -195,8 +202,8 @@ class Controller:
         previous, dt = state.x_rate, self.dt
         return [(x_rate[i] - previous[i]) / dt for i in range(3)]
 
-    def _hold(self, state: ControllerState, ref: Reference, fault: str) -> Command:
+    def _hold(self, state: ControllerState, ref: Reference, fault: str, sensor_clipped: bool) -> Command:
         """Inputs the law cannot use: repeat the last torque (zero if none), bounded, and say why."""
         tau = np.zeros(3) if state.tau is None else np.array(state.tau)
         f_e = np.zeros(3) if state.f_filtered is None else np.array(state.f_filtered)
-        return Command(tau, ref.x, np.ones(3), f_e, False, fault)
+        return Command(tau, ref.x, np.ones(3), f_e, (False, False, False), sensor_clipped, fault)

@@ -9,14 +9,17 @@ loop leaves a stiction dead band of about tau_c / (I omega^2) per joint, which t
 makes the largest (measured with a 0.5 N m wrist friction along a 0.18 m free-space path: 0.5 mm
 RMS at these gains, 1.4 mm at 12/12/25 Hz). The fastest loop is at omega dt = 0.25 at 1 kHz.
 
-``with_overrides(gains, {"name": value})`` refuses unknown names and ill-typed values, so a
+Every gain is finite and >= 0; a gain that divides (a target inertia, a cut-off, a switch step) is
+> 0 (``divisor``), and an integer gain is an integer. The dataclasses check this when built, so the
+defaults, ``with_overrides`` and ``dataclasses.replace`` all go through the same checks.
+``with_overrides(gains, {"name": value})`` also refuses unknown names and ill-typed values, so a
 misspelt gain in a spec is an error, not a silently ignored default.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 Triple = tuple[float, float, float]
 
@@ -36,9 +39,34 @@ def critical(stiffness: Triple, mass: Triple) -> Triple:
     return tuple(2.0 * math.sqrt(k * m) for k, m in zip(stiffness, mass))  # type: ignore[return-value]
 
 
+def divisor(default):
+    """A gain the law divides by: it must be > 0, not merely >= 0."""
+    return field(default=default, metadata={"divisor": True})
+
+
+def check_gains(gains) -> None:
+    """Raise ValueError naming the first gain that is ill-typed, not finite, negative, or zero where
+    it divides."""
+    for f in fields(gains):
+        value = getattr(gains, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        if f.type in ("int", int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"gains.{f.name} must be an integer, got {value!r}")
+        elif not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            raise ValueError(f"gains.{f.name} must be numbers, got {value!r}")
+        if not all(math.isfinite(v) and v >= 0 for v in values):
+            raise ValueError(f"gains.{f.name} must be finite and >= 0, got {value!r}")
+        if f.metadata.get("divisor") and not all(v > 0 for v in values):
+            raise ValueError(f"gains.{f.name} must be > 0 (the law divides by it), got {value!r}")
+
+
 @dataclass(frozen=True)
 class CommonGains:
-    force_cutoff_hz: float = 30.0  # low-pass on F_e; its rate is differenced from the filtered signal
+    force_cutoff_hz: float = divisor(30.0)  # low-pass on F_e; its rate is differenced from the filtered signal
+
+    def __post_init__(self) -> None:
+        check_gains(self)
 
 
 @dataclass(frozen=True)
@@ -65,7 +93,7 @@ class ImpedanceGains(CommonGains):
     feeds F_e back with gain Lambda / Md, and at Md = 2 kg that loop diverged on the rigid bore.
     ``inner_kp``, ``inner_kd`` (1/s^2, 1/s per axis): the inner position loop of eq. 12."""
 
-    md: Triple = (5.0, 5.0, 0.05)
+    md: Triple = divisor((5.0, 5.0, 0.05))
     kd_stiff: Triple = (6000.0, 6000.0, 300.0)
     kd_compliant: Triple = (600.0, 600.0, 3.0)
     inner_kp: Triple = _KP
@@ -94,9 +122,9 @@ class HybridGains(CommonGains):
     kdf: float = 4.0
     kvf: Triple = (10.0, 120.0, 120.0)
     force_compliance: Triple = (1e-4, 1e-4, 0.01)
-    switch_steps: int = 5
-    switch_step_m: float = 1e-3
-    switch_step_s: float = 0.1
+    switch_steps: int = divisor(5)
+    switch_step_m: float = divisor(1e-3)
+    switch_step_s: float = divisor(0.1)
     contact_threshold_n: float = 2.0
 
 
@@ -106,12 +134,14 @@ class HybridImpedanceGains(HybridGains):
     stiffness (Kd = 0), so the force settles at F_d without using a force derivative; ``md_force``
     (kg, kg, kg m^2) and ``bd_force`` (N s/m, N s/m, N m s/rad) set how fast."""
 
-    md_force: Triple = (5.0, 5.0, 0.05)
+    md_force: Triple = divisor((5.0, 5.0, 0.05))
     bd_force: Triple = (2000.0, 2000.0, 20.0)
 
 
 def with_overrides(gains, overrides: dict):
-    """A copy of ``gains`` with ``overrides`` applied; unknown or ill-typed names raise ValueError."""
+    """A copy of ``gains`` with ``overrides`` applied; unknown or ill-typed names raise ValueError.
+    A per-axis gain takes a list of as many numbers as its default; an integer gain an integer (a
+    float with no fractional part is accepted as one, as TOML writers often emit ``5.0``)."""
     known = {f.name: f for f in fields(gains)}
     checked = {}
     for name, value in overrides.items():
@@ -121,14 +151,16 @@ def with_overrides(gains, overrides: dict):
         if isinstance(default, tuple):
             if not (isinstance(value, (list, tuple)) and len(value) == len(default)):
                 raise ValueError(f"gains.{name} must be {len(default)} numbers, got {value!r}")
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ValueError(f"gains.{name} must be {len(default)} numbers, got {value!r}")
             value = tuple(float(v) for v in value)
-            bad = [v for v in value if not (math.isfinite(v) and v >= 0)]
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"gains.{name} must be a number, got {value!r}")
+        elif isinstance(default, int):
+            if not float(value).is_integer():
+                raise ValueError(f"gains.{name} must be an integer, got {value!r}")
+            value = int(value)
         else:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"gains.{name} must be a number, got {value!r}")
-            value = type(default)(value)
-            bad = [] if math.isfinite(value) and value >= 0 else [value]
-        if bad:
-            raise ValueError(f"gains.{name} must be finite and >= 0, got {value!r}")
+            value = float(value)
         checked[name] = value
     return replace(gains, **checked)

@@ -47,18 +47,26 @@ class Reference:
         return Reference(np.asarray(x, float), zero, zero, zero if f is None else np.asarray(f, float), zero, zero)
 
 
+FAULT_CODES = ("non_finite_joint_state", "non_finite_wrench", "singular_jacobian", "non_finite_torque")
+"""What ``Command.fault`` can say ('' for none): inputs the law could not use, or a torque it could not
+form. On a fault the controller holds its last torque (``Controller._hold``)."""
+
+
 @dataclass(frozen=True)
 class Command:
     """A controller's output: joint torques (N m, after saturation) and what it wants logged:
     ``x_reference`` the reference actually tracked (X_r, or X_d for laws without one),
     ``selection`` the diagonal of S over (y, z, theta), ``f_e`` the filtered F_e it used,
-    ``saturated`` whether any torque was clipped, ``fault`` why inputs were rejected ('' if none)."""
+    ``saturated`` per joint whether its torque was clipped at the actuator limit,
+    ``sensor_clipped`` whether the wrench reading was at or beyond the sensor's range (and clipped
+    to it), ``fault`` one of ``FAULT_CODES``, or '' if none."""
 
     tau: np.ndarray
     x_reference: np.ndarray
     selection: np.ndarray
     f_e: np.ndarray
-    saturated: bool
+    saturated: tuple[bool, bool, bool]
+    sensor_clipped: bool
     fault: str
 
 

@@ -222,11 +222,12 @@ def test_contact_wrench_from_sensor_is_zero_for_a_tool_at_rest(theta):
 
 
 @pytest.mark.parametrize("controller_id", C.CONTROLLERS)
-@pytest.mark.parametrize("reading, fault", [
-    (np.array([np.nan, 0.0, 0.0]), "non-finite wrench"),
-    (np.array([1e6, -1e6, 1e3]), "beyond the sensor range"),
+@pytest.mark.parametrize("reading, fault, clipped", [
+    (np.array([np.nan, 0.0, 0.0]), "non_finite_wrench", False),
+    (np.array([1e6, -1e6, 1e3]), "", True),
+    (np.array([100.0, 0.0, 0.0]), "", True),  # a saturated sensor reports its range exactly
 ])
-def test_bad_wrench_readings_give_bounded_flagged_torques(controller_id, reading, fault):
+def test_bad_wrench_readings_give_bounded_flagged_torques(controller_id, reading, fault, clipped):
     model = model_of(WITH_FRICTION)
     task = C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=0.0, sensor_range=(100.0, 200.0, 7.0))
     ctl = C.make_controller(controller_id, model, task, 1e-3)
@@ -235,7 +236,8 @@ def test_bad_wrench_readings_give_bounded_flagged_torques(controller_id, reading
     state = ctl.initial_state()
     for reading_now in (np.zeros(3), reading, reading):
         command, state = ctl.step(state, C.Sensed(0.0, q, np.zeros(3), reading_now), C.Reference.still(x))
-    assert fault in command.fault
+    assert command.fault == fault and command.sensor_clipped is clipped
+    assert command.fault in ("", *C.FAULT_CODES)
     assert np.all(np.isfinite(command.tau))
     assert np.all(np.abs(command.tau) <= np.asarray(model.tau_max_nm))
 
@@ -247,8 +249,43 @@ def test_non_finite_joint_state_holds_the_last_torque():
     q = ik(model, x)
     first, state = ctl.step(ctl.initial_state(), C.Sensed(0.0, q, np.zeros(3), np.zeros(3)), C.Reference.still(x))
     held, _ = ctl.step(state, C.Sensed(0.001, q * np.nan, np.zeros(3), np.zeros(3)), C.Reference.still(x))
-    assert held.fault == "non-finite joint state"
+    assert held.fault == "non_finite_joint_state"
     np.testing.assert_array_equal(held.tau, first.tau)
+
+
+def test_a_singular_pose_is_named_a_singular_jacobian():
+    """The arm stretched out straight (q2 = q3 = 0 makes J rank-deficient): the law cannot invert J,
+    says so, and holds its last torque."""
+    model = model_of(WITH_FRICTION)
+    ctl = C.make_controller("impedance_inner", model, C.PEG_TASK, 1e-3)
+    straight = np.array([0.3, 0.0, 0.0])
+    command, _ = ctl.step(ctl.initial_state(), C.Sensed(0.0, straight, np.zeros(3), np.zeros(3)),
+                          C.Reference.still(np.array([0.5, 0.3, 0.0])))
+    assert command.fault == "singular_jacobian"
+    np.testing.assert_array_equal(command.tau, np.zeros(3))
+
+
+@pytest.mark.parametrize("controller_id, overrides, message", [
+    ("impedance", {"md": [0.0, 0.0, 0.0]}, "gains.md must be > 0"),
+    ("impedance_inner", {"md": [5.0, 0.0, 0.05]}, "gains.md must be > 0"),
+    ("hybrid_impedance", {"md_force": [5.0, 5.0, 0.0]}, "gains.md_force must be > 0"),
+    ("hybrid_pf", {"switch_steps": 2.7}, "gains.switch_steps must be an integer"),
+    ("hybrid_pf", {"switch_steps": 0}, "gains.switch_steps must be > 0"),
+    ("hybrid_pf", {"switch_step_s": 0.0}, "gains.switch_step_s must be > 0"),
+    ("hybrid_pf", {"switch_step_m": 0.0}, "gains.switch_step_m must be > 0"),
+    ("joint_pd", {"force_cutoff_hz": 0.0}, "gains.force_cutoff_hz must be > 0"),
+    ("joint_pd", {"kp": [1.0, 2.0]}, "gains.kp must be 3 numbers"),
+    ("joint_pd", {"kp": [1.0, 2.0, "x"]}, "gains.kp must be 3 numbers"),
+    ("implicit", {"kv": [1.0, -2.0, 3.0]}, "gains.kv must be finite and >= 0"),
+])
+def test_gains_that_would_divide_by_zero_or_truncate_are_refused(controller_id, overrides, message):
+    with pytest.raises(ValueError, match=message):
+        C.make_controller(controller_id, model_of(WITH_FRICTION), C.PEG_TASK, 1e-3, overrides)
+
+
+def test_an_integral_float_is_taken_as_an_integer_gain():
+    ctl = C.make_controller("hybrid_pf", model_of(WITH_FRICTION), C.PEG_TASK, 1e-3, {"switch_steps": 3.0})
+    assert ctl.gains.switch_steps == 3 and isinstance(ctl.gains.switch_steps, int)
 
 
 def test_torques_saturate_at_the_actuator_limits_and_say_so():
@@ -257,7 +294,8 @@ def test_torques_saturate_at_the_actuator_limits_and_say_so():
     q = ik(model, np.array([0.5, 0.3, 0.0]))
     far_away = C.Reference.still(np.array([0.2, 0.6, 1.0]))
     command, _ = ctl.step(ctl.initial_state(), C.Sensed(0.0, q, np.zeros(3), np.zeros(3)), far_away)
-    assert command.saturated
+    assert command.saturated == tuple(bool(v) for v in np.abs(command.tau) >= np.asarray(model.tau_max_nm))
+    assert all(command.saturated)
     np.testing.assert_array_equal(np.abs(command.tau), np.asarray(model.tau_max_nm))
 
 
