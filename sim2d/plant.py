@@ -167,6 +167,7 @@ class Plant:
         self._tool_body_id = self.links[2].id
         self.set_state(q0, np.zeros(N_JOINTS))
         self._tau = np.zeros(N_JOINTS)
+        self._brakes: list[tuple] | None = None  # (joint, motor, its words)
 
     # --- construction -------------------------------------------------------------------------
 
@@ -351,12 +352,35 @@ class Plant:
 
     # --- stepping ----------------------------------------------------------------------------
 
+    @property
+    def braked(self) -> bool:
+        """Whether the joint brakes are engaged (``engage_brakes``)."""
+        return self._brakes is not None
+
+    def engage_brakes(self) -> None:
+        """A protective stop: the drives are cut (later commanded torques are ignored) and each
+        joint's brake holds it with up to ``arm.brake_nm``, as a zero-rate motor between adjacent
+        links, solved in Chipmunk like the stiction. A moving joint slides on its brake until it
+        stops; the arm then holds its pose against gravity and contact."""
+        if self._brakes is not None:
+            return
+        self._brakes = []
+        for i in range(N_JOINTS):
+            parent = self.space.static_body if i == 0 else self.links[i - 1]
+            brake = pymunk.SimpleMotor(self.links[i], parent, 0.0)
+            brake.max_force = self.arm.brake_nm[i]
+            self.space.add(brake)
+            self._brakes.append((i, brake, ffi.cast("double *", brake._constraint)))
+
     def step(self, tau: np.ndarray, external_wrench: np.ndarray | None = None) -> PlantState:
         """Apply joint torques ``tau`` (N m, clipped to the actuator limits) for one tick, and
         optionally an ``external_wrench`` (fy, fz, mx; world frame, at the TCP) on the tool, as a
         hand or a disturbance would push it. It counts as part of the environment's wrench on the
-        tool (``contact_wrench``) and the sensor feels it."""
+        tool (``contact_wrench``) and the sensor feels it. With the brakes engaged the drives apply
+        no torque."""
         m0, m1, m2 = self.arm.tau_max_nm
+        if self._brakes is not None:
+            tau = (0.0, 0.0, 0.0)
         t0, t1, t2 = float(tau[0]), float(tau[1]), float(tau[2])
         tau = [min(max(t0, -m0), m0), min(max(t1, -m1), m1), min(max(t2, -m2), m2)]
         if not math.isfinite(tau[0] + tau[1] + tau[2]):
@@ -481,10 +505,12 @@ class Plant:
 
     def _friction_torques(self, qd: list[float]) -> np.ndarray:
         """The last substep's friction torque on each joint (N m): the stiction motor's signed
-        impulse over the substep, plus the viscous term."""
+        impulse over the substep, plus the viscous term, plus the brake's once engaged."""
         tau_f = [0.0, 0.0, 0.0]
         for i, words in self._coulomb:
             tau_f[i] = -words[_MOTOR_JACC_WORD] / self._h  # the motor's impulse on its first body, the child link
+        for i, _, words in self._brakes or ():
+            tau_f[i] -= words[_MOTOR_JACC_WORD] / self._h
         for i, damping in self._viscous:
             tau_f[i] -= damping * qd[i]
         return np.array(tau_f)
