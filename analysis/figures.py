@@ -107,7 +107,7 @@ def _time_series(rows: list[dict[str, Any]], logs: dict[str, TrialLog | str], pa
                 continue
             draw(ax, log, row)
             _mark_events(ax, row)
-            if row.get("status") == "failed":
+            if row.get("status") in ("diverged", "error"):
                 ax.set_facecolor("#fff0f0")
         if i == n - 1:
             for ax in axes[i]:

@@ -11,6 +11,8 @@
   ``/selection`` has ``s0 s1 s2`` (over y, z, theta). Fields beyond DESIGN's are kept by the
   same rules. Other topics (``/scene``, Foxglove's) are not decoded unless asked for.
 - ``metadata``: the ``trial`` metadata record, each value decoded from its JSON text.
+- ``outcome``: the ``outcome`` metadata record the runner writes as the trial ends (``status``
+  ok | diverged, ``reason``, ``stop_t_s``, ``ticks``), or None for a log that was cut short.
 - ``complete``: True if the file was read through its index to the end, intact.
 - ``problems``: what was wrong, one sentence each (truncation, missing topics or fields,
   undecodable messages). Empty for a good log.
@@ -46,6 +48,7 @@ from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_RECORD = "trial"
+OUTCOME_RECORD = "outcome"  # written when the trial ends: status, reason, stop_t_s, ticks
 
 #: DESIGN.md's topics and their fields (the contract; a list field expands to name0..).
 DESIGN_TOPICS: dict[str, tuple[str, ...]] = {
@@ -56,6 +59,7 @@ DESIGN_TOPICS: dict[str, tuple[str, ...]] = {
     "/wrench": ("fy", "fz", "mx"),
     "/contact": ("fy", "fz", "mx", "in_contact", "max_penetration"),
     "/selection": ("s",),
+    "/controller_status": ("fault", "saturated", "sensor_clipped"),
 }
 
 
@@ -77,6 +81,7 @@ class TrialLog:
     metadata: dict[str, Any]
     complete: bool
     problems: list[str] = field(default_factory=list)
+    outcome: dict[str, Any] | None = None  # the ``outcome`` record; None in a log cut short
 
     @property
     def message_count(self) -> int:
@@ -268,10 +273,16 @@ def _columns(topic: str, name: str, values: list[Any], problems: list[str]) -> l
             problems.append(f"topic {topic}: field {name} is not a list of {k} in every message")
             parts = [[v[j] if isinstance(v, list) and len(v) > j else None for v in values]
                      for j in range(k)]
-        return [pl.Series(f"{name}{j}", part, dtype=pl.Float64, strict=False)
+        first = next((v[0] for v in values if isinstance(v, list) and v), None)
+        return [pl.Series(f"{name}{j}", part, dtype=_dtype(first), strict=False)
                 for j, part in enumerate(parts)]
-    dtype = pl.Boolean if isinstance(sample, bool) else pl.Float64
-    return [pl.Series(name, values, dtype=dtype, strict=False)]
+    return [pl.Series(name, values, dtype=_dtype(sample), strict=False)]
+
+
+def _dtype(sample: Any) -> pl.DataType:
+    if isinstance(sample, bool):
+        return pl.Boolean
+    return pl.Utf8 if isinstance(sample, str) else pl.Float64
 
 
 def _frame(topic: str, times: list[int], payloads: list[bytes], problems: list[str]
@@ -291,18 +302,17 @@ def _frame(topic: str, times: list[int], payloads: list[bytes], problems: list[s
     return frame
 
 
-def _metadata(records: dict[str, dict[str, str]], problems: list[str]) -> dict[str, Any]:
-    record = records.get(METADATA_RECORD)
+def _metadata(records: dict[str, dict[str, str]], name: str, problems: list[str]) -> dict[str, Any] | None:
+    record = records.get(name)
     if record is None:
-        problems.append(f"metadata record {METADATA_RECORD!r} missing")
-        return {}
+        return None
     decoded: dict[str, Any] = {}
     for key, text in record.items():
         try:
             decoded[key] = orjson.loads(text)
         except orjson.JSONDecodeError:
             decoded[key] = text
-            problems.append(f"metadata {METADATA_RECORD}[{key!r}] is not JSON; kept as text")
+            problems.append(f"metadata {name}[{key!r}] is not JSON; kept as text")
     return decoded
 
 
@@ -367,5 +377,8 @@ def read_trial(path: str | Path, topics: Iterable[str] | None = None) -> TrialLo
         frame = _frame(topic, collected.times[topic], collected.payloads[topic], problems)
         if frame is not None:
             frames[topic] = frame
-    return TrialLog(path=path, topics=frames, metadata=_metadata(collected.metadata, problems),
-                    complete=complete, problems=problems)
+    metadata = _metadata(collected.metadata, METADATA_RECORD, problems)
+    if metadata is None:
+        problems.append(f"metadata record {METADATA_RECORD!r} missing")
+    return TrialLog(path=path, topics=frames, metadata=metadata or {}, complete=complete, problems=problems,
+                    outcome=_metadata(collected.metadata, OUTCOME_RECORD, problems))

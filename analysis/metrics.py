@@ -16,7 +16,7 @@ Conventions (DESIGN.md): world frame, Y horizontal, Z up, theta about +X; SI uni
 is the wrench the environment exerts on the tool, so the paper's F_e (what the tool exerts on the
 environment) is ``-/contact``. "The last 0.5 s" is the samples with t > t_last - 0.5 s of that
 topic. A *steady* metric (one over the last 0.5 s) needs a log that reaches the trial's planned end
-(``trajectory.duration_s`` less 10 ms); a log that stops earlier (a failed or unfinished trial)
+(``trajectory.duration_s`` less 10 ms); a log that stops earlier (a diverged or unfinished trial)
 gives it null.
 
 ``compute_metrics(rundir)`` analyses every trial of ``RUNDIR/index.parquet`` and every log under
@@ -132,6 +132,7 @@ class Trial:
     index_row: dict[str, Any] | None
     log: str
     problems: list[str] = field(default_factory=list)
+    outcome: dict[str, Any] | None = None  # the log's own record of how the trial ended
     _memo: dict[str, Any] = field(default_factory=dict, repr=False)
 
     # metadata and parameters
@@ -299,10 +300,14 @@ def seed(tr: Trial) -> int:
 
 @metric("status", "", pl.Utf8)
 def status(tr: Trial) -> str:
-    """The index's status (``ok``: ran to its end; ``failed``: stopped, see ``error``). A log with
-    no index row: ``partial`` for a ``.mcap.partial`` (running or killed), else ``unindexed``."""
+    """How the trial ended, from the index (else from the log's ``outcome`` record): ``ok`` (ran
+    its course), ``diverged`` (left the safe envelope: runaway, protective stop, a controller fault
+    held; see ``reason``) or ``error`` (the software failed). A log with neither: ``partial`` for
+    a ``.mcap.partial`` (running or killed), else ``unindexed``."""
     if tr.index_row is not None and tr.index_row.get("status"):
         return str(tr.index_row["status"])
+    if tr.outcome is not None and tr.outcome.get("status"):
+        return str(tr.outcome["status"])
     return "partial" if tr.log == "partial" else "unindexed"
 
 
@@ -321,8 +326,8 @@ def _sensor_range(tr: Trial) -> tuple[float, float, float]:
 @metric("success", "", pl.Boolean)
 def success(tr: Trial) -> bool:
     """Whether the task was done, judged at the end of a trial that ran to its end
-    (status ``ok`` or an unindexed complete log; a ``failed`` trial is False; an unfinished log
-    is null).
+    (status ``ok`` or an unindexed complete log; a ``diverged`` or ``error`` trial is False; an
+    unfinished log is null).
     peg: the TCP (peg tip) ends within 1.0 mm of the desired path's end in Y
     (``trajectory.end[0]``, itself 0.5 mm short of the bore's bottom: full depth), i.e.
     y(t_last) >= end_y - 1.0 mm, and the contact force never exceeded the wrist sensor's range on
@@ -331,7 +336,7 @@ def success(tr: Trial) -> bool:
     plate: |final_tilt_deg| < 0.2 deg, ``in_contact`` on every sample of the last 0.5 s, and
     steady_force_error_n <= 20 % of |F_d| along the push axis (1 N if F_d = 0)."""
     state = tr.value("status")
-    if state == "failed":
+    if state in ("diverged", "error"):
         return False
     if state not in ("ok", "unindexed"):
         raise Unavailable(f"trial not finished (status {state})")
@@ -579,7 +584,7 @@ EXTRA_COLUMNS: dict[str, Any] = {
     "label": pl.Utf8, "friction": pl.Boolean, "sensor_noise_n": pl.Float64,
     "env_stiffness_n_per_m": pl.Float64, "misalignment_mm": pl.Float64,
     "model_mass_scale": pl.Float64, "gain_set": pl.Utf8, "gains": pl.Utf8,
-    "error": pl.Utf8, "log": pl.Utf8, "log_file": pl.Utf8, "problems": pl.Utf8,
+    "reason": pl.Utf8, "log": pl.Utf8, "log_file": pl.Utf8, "problems": pl.Utf8,
     "unavailable": pl.Utf8, "not_applicable": pl.Utf8, "software": pl.Utf8, "cache_key": pl.Utf8,
 }
 SCHEMA: dict[str, Any] = {**{m.name: m.dtype for m in METRICS.values()}, **EXTRA_COLUMNS}
@@ -611,7 +616,8 @@ def evaluate(tr: Trial) -> dict[str, Any]:
         row["gains"] = orjson.dumps(tr.param("gains") or {}, option=orjson.OPT_SORT_KEYS).decode()
     except Unavailable:
         row["gains"] = None
-    row["error"] = "" if tr.index_row is None else str(tr.index_row.get("error") or "")
+    source = tr.index_row if tr.index_row is not None else (tr.outcome or {})
+    row["reason"] = str(source.get("reason") or "")
     row["log"] = tr.log
     software = tr.metadata.get("software")
     row["software"] = orjson.dumps(software, option=orjson.OPT_SORT_KEYS).decode() if software else ""
@@ -645,13 +651,14 @@ def analyse_trial(trial_id: str, log_path: str | None, index_row: dict | None) -
     problems: list[str] = []
     topics: dict[str, pl.DataFrame] = {}
     metadata: dict[str, Any] = {}
+    outcome = None
     if path is None:
         state = "missing"
         problems.append("no log file")
     else:
         try:
             log = read_trial(path, TOPICS)
-            topics, metadata = log.topics, log.metadata
+            topics, metadata, outcome = log.topics, log.metadata, log.outcome
             state = _log_state(path, log.complete)
             problems += log.problems
         except LogError as error:
@@ -659,7 +666,7 @@ def analyse_trial(trial_id: str, log_path: str | None, index_row: dict | None) -
             problems.append(f"log unreadable: {error.reason}")
         if state == "partial":
             problems.insert(0, "log is a .partial file (trial running or killed)")
-    tr = Trial(trial_id, topics, metadata, index_row, state, problems)
+    tr = Trial(trial_id, topics, metadata, index_row, state, problems, outcome)
     row = evaluate(tr)
     row["log_file"] = "" if path is None else path.name
     return row
@@ -691,7 +698,7 @@ def scan_rundir(rundir: str | Path) -> RunFiles:
     index_path = rundir / "index.parquet"
     if index_path.exists():
         try:
-            frame = pl.read_parquet(index_path)
+            frame = read_parquet(index_path)
             if "trial_id" not in frame.columns:
                 raise ValueError("no trial_id column")
             index = frame.to_dicts()
@@ -739,13 +746,20 @@ def _cache_key(log_path: str | None, index_row: dict | None, code: str) -> str:
             stat = f"{Path(log_path).name}:{st.st_size}:{st.st_mtime_ns}"
         except OSError:
             stat = "gone"
-    entry = "" if index_row is None else f"{index_row.get('status')}|{index_row.get('error')}"
+    entry = "" if index_row is None else f"{index_row.get('status')}|{index_row.get('reason')}"
     return hashlib.sha1(f"{code}|{stat}|{entry}".encode()).hexdigest()[:16]
+
+
+def read_parquet(path: Path) -> pl.DataFrame:
+    """A parquet file read through one open handle: read by path, polars may open it twice, and a
+    run replacing it in between mixes two versions ("page header reported the wrong page size")."""
+    with open(path, "rb") as stream:
+        return pl.read_parquet(stream)
 
 
 def _previous(path: Path) -> dict[str, dict[str, Any]]:
     try:
-        frame = pl.read_parquet(path)
+        frame = read_parquet(path)
     except Exception:  # noqa: BLE001 - no usable cache: recompute
         return {}
     if "cache_key" not in frame.columns or set(SCHEMA) - set(frame.columns):

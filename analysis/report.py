@@ -34,7 +34,7 @@ from . import figures, studies, study_figures
 from .claims import VERDICT_RULES, claims_table
 from .logs import LogError, TrialLog, read_trial
 from .metrics import (DESIGN_COLUMNS, METRICS, TOPICS, RunDirError, _code_hash, compute_metrics,
-                      scan_rundir)
+                      read_parquet, scan_rundir)
 
 REPRESENTATIVE_CLEARANCE_MM = 0.5
 REPRESENTATIVE_TILT_DEG = 3.0
@@ -324,11 +324,13 @@ def missing_blocks(metrics: pl.DataFrame, run_problems: list[str]) -> list[Block
         blocks.append(p(f"{no_log.height} trial(s) of the index without a complete log:"))
         blocks.append(table(("trial", "status", "log", "problems"), no_log.select(
             "trial_id", "status", "log", "problems").rows()))
-    failed = metrics.filter(pl.col("status") == "failed")
-    if failed.height:
-        blocks.append(p(f"{failed.height} failed trial(s) (their metrics are computed from the log "
-                        "up to the failure; steady-state metrics are null):"))
-        blocks.append(table(("trial", "error", "log"), failed.select("trial_id", "error", "log").rows()))
+    stopped = metrics.filter(pl.col("status").is_in(["diverged", "error"]))
+    if stopped.height:
+        blocks.append(p(f"{stopped.height} trial(s) that did not run their course: diverged (the physics "
+                        "left the safe envelope; metrics from the log up to there, steady-state metrics "
+                        "null) or error (the software failed; no log):"))
+        blocks.append(table(("trial", "status", "reason", "log"),
+                            stopped.select("trial_id", "status", "reason", "log").rows()))
     unindexed = metrics.filter(pl.col("status").is_in(["partial", "unindexed"]))
     if unindexed.height:
         blocks.append(p(f"{unindexed.height} log(s) not in the index (running, killed, or from "
@@ -374,7 +376,7 @@ def provenance_blocks(rundir: Path, metrics: pl.DataFrame) -> list[Block]:
     index = rundir / "index.parquet"
     if index.exists():
         try:
-            frame = pl.read_parquet(index)
+            frame = read_parquet(index)
             parts = [f"{frame.height} trials in index.parquet"]
             for column, what in (("sim_s", "simulated"), ("wall_s", "wall time")):
                 if column in frame.columns:
@@ -426,7 +428,7 @@ def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block
         if path is not None:
             paper = "Figs. 1-3" if scene == "peg" else "Figs. 4-5"
             blocks.append(img(path, f"{scene}, {condition}, one row per controller (the paper's "
-                                    f"{paper}). Red background: trial failed."))
+                                    f"{paper}). Red background: the trial diverged."))
     for draw, name, caption in (
             (figures.clearance_figure, "fig_clearance.png",
              "Peak contact force and insertion time against clearance, per controller."),
@@ -553,11 +555,13 @@ def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.Data
                  run_problems: list[str]) -> list[Block]:
     n = metrics.height
     complete = metrics.filter(pl.col("log") == "complete").height
-    failed = metrics.filter(pl.col("status") == "failed").height
+    diverged = metrics.filter(pl.col("status") == "diverged").height
+    errored = metrics.filter(pl.col("status") == "error").height
     missing = metrics.filter(pl.col("log") == "missing").height
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     blocks = [h(1, f"forcelab report: {rundir.name}"),
-              p(f"{n} trials ({complete} complete logs, {missing} without a log, {failed} failed). "
+              p(f"{n} trials ({complete} complete logs, {missing} without a log; {diverged} diverged, "
+                f"{errored} error). "
                 f"Written {stamp} from the MCAP logs in {rundir / 'trials'} alone. "
                 "Lengths in the tables are in mm; stored values (metrics.parquet) are SI.")]
     blocks += [h(2, "Claims of the paper"), *claims_blocks(claims)]
@@ -586,7 +590,7 @@ def write_report(rundir: str | Path, metrics: pl.DataFrame | None = None) -> dic
     rundir = files.rundir
     if metrics is None:
         saved = rundir / "metrics.parquet"
-        metrics = pl.read_parquet(saved) if saved.exists() else compute_metrics(rundir)
+        metrics = read_parquet(saved) if saved.exists() else compute_metrics(rundir)
     out = rundir / "report"
     out.mkdir(exist_ok=True)
     claims = claims_table(metrics)
@@ -605,8 +609,9 @@ def _walk(blocks: Iterable[Block]) -> Iterable[Block]:
 
 
 def main(rundir: str) -> int:
-    """``forcelab report RUNDIR``: metrics.parquet, the report, a summary. 0, or 2 with one line
-    on stderr when RUNDIR is missing or not a run directory (or cannot be written)."""
+    """``forcelab report RUNDIR``: metrics.parquet, the report, a summary. 0; 1 when trials of the
+    index have no complete log (missing, partial or damaged: the report covers them as such); 2 with
+    one line on stderr when RUNDIR is missing or not a run directory (or cannot be written)."""
     started = time.perf_counter()
     try:
         metrics = compute_metrics(rundir)
@@ -620,18 +625,25 @@ def main(rundir: str) -> int:
               file=sys.stderr)
         return 2
     n = metrics.height
-    failed = metrics.filter(pl.col("status") == "failed").height
-    no_log = metrics.filter(pl.col("log") == "missing").height
+    diverged = metrics.filter(pl.col("status") == "diverged").height
+    errored = metrics.filter(pl.col("status") == "error").height
+    # an error trial has no log by design; any other trial without a complete log is missing data
+    no_log = metrics.filter(pl.col("log") == "missing", pl.col("status") != "error").height
     incomplete = metrics.filter(pl.col("log").is_in(["partial", "damaged", "unreadable"])).height
+    complete = metrics.filter(pl.col("log") == "complete").height
     verdicts = written["claims"]["verdict"].value_counts().sort("verdict")
     tally = ", ".join(f"{r['count']} {r['verdict']}" for r in verdicts.iter_rows(named=True))
-    print(f"forcelab report: {n} trials analysed ({n - no_log - incomplete} complete logs, "
-          f"{incomplete} incomplete, {no_log} missing, {failed} failed) in "
+    print(f"forcelab report: {n} trials analysed ({complete} complete logs, {incomplete} incomplete, "
+          f"{no_log} missing; {diverged} diverged, {errored} error) in "
           f"{time.perf_counter() - started:.1f} s")
     print(f"  claims: {tally}")
     print(f"  wrote {Path(rundir) / 'metrics.parquet'}")
     print(f"  wrote {written['html']} and {written['markdown'].name} "
           f"({len(written['figures'])} figures)")
+    if no_log or incomplete:
+        print(f"forcelab report: {no_log + incomplete} trials have no complete log; run forcelab run again "
+              "to finish them", file=sys.stderr)
+        return 1
     return 0
 
 

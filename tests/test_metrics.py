@@ -173,7 +173,7 @@ def onset_signals() -> dict[str, np.ndarray]:
 @pytest.fixture(scope="module")
 def rundir(tmp_path_factory) -> Path:
     """A run directory: peg, plate, noisy onset, a killed trial, a trial missing topics, an index
-    row with no log (failed), and a complete log no index row names."""
+    row with no log (diverged), and a complete log no index row names."""
     root = tmp_path_factory.mktemp("run")
     trials = root / "trials"
     trials.mkdir()
@@ -196,12 +196,12 @@ def rundir(tmp_path_factory) -> Path:
             writer.add_message(channel, k * 1_000_000,
                                orjson.dumps({"y": 0.5, "z": 0.3, "theta": 0.0}), k * 1_000_000)
         writer.finish()
-    index = [{"trial_id": i, "status": "ok", "error": "", "controller": c, "scene": sc,
+    index = [{"trial_id": i, "status": "ok", "reason": "", "controller": c, "scene": sc,
               "seed": 0, "clearance_mm": 0.5, "tilt_deg": 3.0, "label": "", "wall_s": 1.0,
               "sim_s": 3.0}
              for i, c, sc in (("peg-a", "impedance_inner", "peg"), ("plate-a", "hybrid_pf", "plate"),
                               ("onset", "implicit", "peg"), ("bare", "joint_pd", "peg"))]
-    index.append({"trial_id": "lost", "status": "failed", "error": "runaway at t = 0.1 s",
+    index.append({"trial_id": "lost", "status": "diverged", "reason": "runaway at t = 0.1 s",
                   "controller": "hybrid_pf_abrupt", "scene": "plate", "seed": 0,
                   "clearance_mm": 0.5, "tilt_deg": 3.0, "label": "", "wall_s": 0.1, "sim_s": 0.1})
     pl.DataFrame(index).write_parquet(root / "index.parquet")
@@ -282,8 +282,8 @@ def test_missing_topics_and_logs_give_nulls_with_reasons(metrics):
     assert bare["peak_contact_force_n"] is None
     assert "peak_contact_force_n: topic /contact missing from the log" in bare["unavailable"]
     lost = row(metrics, "lost")
-    assert (lost["status"], lost["log"], lost["error"]) == ("failed", "missing",
-                                                            "runaway at t = 0.1 s")
+    assert (lost["status"], lost["log"], lost["reason"]) == ("diverged", "missing",
+                                                             "runaway at t = 0.1 s")
     assert lost["controller"] == "hybrid_pf_abrupt" and lost["success"] is False
     assert lost["tilt_deg"] == 3.0 and lost["clearance_mm"] is None
     assert row(metrics, "extra")["status"] == "unindexed"
@@ -396,9 +396,10 @@ def test_variant_trials_do_not_count_as_nominal_but_feed_the_friction_claims():
 # --- the report --------------------------------------------------------------------------------------
 
 def test_report_references_only_files_that_exist(rundir, metrics, capsys):
-    assert main(str(rundir)) == 0
-    out = capsys.readouterr().out
-    assert "7 trials analysed" in out and "1 failed" in out
+    assert main(str(rundir)) == 1  # logs are missing (lost) or cut short (killed): said, and exit 1
+    captured = capsys.readouterr()
+    assert "7 trials analysed" in captured.out and "1 diverged" in captured.out
+    assert "2 trials have no complete log" in captured.err
     report = rundir / "report"
     page = (report / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)

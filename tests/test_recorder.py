@@ -48,13 +48,16 @@ EXPECTED_COLUMNS = {
     "/wrench": ["t", "fy", "fz", "mx"],
     "/contact": ["t", "fy", "fz", "mx", "in_contact", "max_penetration"],
     "/selection": ["t", "s0", "s1", "s2"],
+    "/controller_status": ["t", "fault", "saturated0", "saturated1", "saturated2", "sensor_clipped"],
 }
 SCHEMA_NAMES = {
     "/joint_state": "forcelab.JointState", "/ee": "forcelab.PlanarPose",
     "/ee_desired": "forcelab.PlanarPose", "/ee_reference": "forcelab.PlanarPose",
     "/wrench": "forcelab.PlanarWrench", "/contact": "forcelab.Contact",
-    "/selection": "forcelab.Selection", "/scene": "foxglove.SceneUpdate",
+    "/selection": "forcelab.Selection", "/controller_status": "forcelab.ControllerStatus",
+    "/scene": "foxglove.SceneUpdate",
 }
+FAULTS = ("", "non_finite_joint_state", "non_finite_wrench", "singular_jacobian", "non_finite_torque")
 
 
 def synthetic_signals(n: int, seed: int = 7) -> dict[str, np.ndarray]:
@@ -67,6 +70,9 @@ def synthetic_signals(n: int, seed: int = 7) -> dict[str, np.ndarray]:
     sig["in_contact"] = rng.random(n) > 0.5
     sig["max_penetration"] = np.where(sig["in_contact"], rng.random(n) * 1e-6, 0.0)
     sig["joints_yz"] = rng.standard_normal((n, 5, 2)) * 0.3
+    sig["fault"] = np.array(FAULTS)[rng.integers(0, len(FAULTS), n)]
+    sig["saturated"] = rng.random((n, 3)) > 0.7
+    sig["sensor_clipped"] = rng.random(n) > 0.8
     return sig
 
 
@@ -77,7 +83,9 @@ def make_ticks(sig: dict[str, np.ndarray]) -> list[Tick]:
         vec = {name: sig[name][i] if i % 2 == 0 else tuple(sig[name][i].tolist())
                for name in VECTOR_FIELDS}
         ticks.append(Tick(t=float(sig["t"][i]), in_contact=bool(sig["in_contact"][i]),
-                          max_penetration=float(sig["max_penetration"][i]),
+                          max_penetration=float(sig["max_penetration"][i]), fault=str(sig["fault"][i]),
+                          saturated=tuple(bool(v) for v in sig["saturated"][i]),
+                          sensor_clipped=bool(sig["sensor_clipped"][i]),
                           joints_yz=sig["joints_yz"][i], **vec))
     return ticks
 
@@ -115,6 +123,8 @@ def expected_frame(topic: str, sig: dict[str, np.ndarray]) -> dict[str, np.ndarr
         "/contact": {**planar(sig["contact"]), "in_contact": sig["in_contact"],
                      "max_penetration": sig["max_penetration"]},
         "/selection": listed("s", sig["selection"]),
+        "/controller_status": {"fault": sig["fault"], **listed("saturated", sig["saturated"]),
+                               "sensor_clipped": sig["sensor_clipped"]},
     }[topic]}
 
 
@@ -126,7 +136,8 @@ def test_every_design_topic_round_trips_exactly(recorded, signals):
         assert frame.columns == EXPECTED_COLUMNS[topic], topic
         assert frame.height == N_TICKS
         for name, want in expected_frame(topic, signals).items():
-            dtype = pl.Boolean if name == "in_contact" else pl.Float64
+            dtype = {"in_contact": pl.Boolean, "fault": pl.Utf8, "sensor_clipped": pl.Boolean}.get(
+                name, pl.Boolean if name.startswith("saturated") else pl.Float64)
             assert frame.schema[name] == dtype, (topic, name)
             assert np.array_equal(frame[name].to_numpy(), want), (topic, name)
 
@@ -163,7 +174,7 @@ def test_channels_are_json_with_named_jsonschema_schemas(recorded):
         if topic in DESIGN_TOPICS:
             assert list(body["properties"]) == list(DESIGN_TOPICS[topic])
             for prop in body["properties"].values():
-                assert prop["type"] in ("number", "boolean", "array") and prop["description"]
+                assert prop["type"] in ("number", "boolean", "array", "string") and prop["description"]
     assert "[rad]" in orjson.loads(summary.schemas[by_topic["/ee"].schema_id].data)[
         "properties"]["theta"]["description"]
 
@@ -220,7 +231,7 @@ RERUN_ENTITIES = {
     "/plots/pose/y", "/plots/pose/z", "/plots/pose/theta",
     "/plots/force/fy", "/plots/force/fz", "/plots/force/mx", "/plots/selection",
     "/plots/contact/in_contact", "/plots/contact/max_penetration",
-    "/plots/joints/tau", "/plots/joints/tau_friction",
+    "/plots/joints/tau", "/plots/joints/tau_friction", "/plots/controller_status",
 }
 
 
@@ -331,7 +342,7 @@ def test_a_truncated_copy_keeps_the_chunks_before_the_cut(tmp_path, recorded):
     assert not log.complete
     rows = {frame.height for frame in log.topics.values()}
     assert len(rows) == 1 and (n := rows.pop()) % CHUNK == 0 and 0 < n < N_TICKS
-    assert log.problems[0].startswith(f"truncated after {7 * n + 1 + n // 10} messages:")  # + scene
+    assert log.problems[0].startswith(f"truncated after {8 * n + 1 + n // 10} messages:")  # + scene
     for topic, frame in log.topics.items():
         assert frame.equals(whole.topics[topic].head(n)), topic
     assert log.metadata == METADATA
@@ -342,7 +353,7 @@ def test_a_copy_cut_in_its_summary_keeps_every_message(tmp_path, recorded):
     cut.write_bytes(recorded[0].read_bytes()[:-100])
     log = read_trial(cut)
     assert not log.complete
-    assert log.problems[0].startswith(f"summary damaged after all {7 * N_TICKS + 1 + N_TICKS // 10} "
+    assert log.problems[0].startswith(f"summary damaged after all {8 * N_TICKS + 1 + N_TICKS // 10} "
                                      "messages")
     assert all(frame.height == N_TICKS for frame in log.topics.values())
 
@@ -367,7 +378,7 @@ def test_the_partial_of_a_writer_that_never_finished_is_readable(tmp_path, signa
         rec.append(tick)
     log = read_trial(partial_path(tmp_path / "a.mcap"))
     assert not log.complete and log.metadata == METADATA
-    assert log.problems == ["truncated after 7101 messages: the file ends before the MCAP "
+    assert log.problems == [f"truncated after {8 * 1000 + 1 + 100} messages: the file ends before the MCAP "
                             "footer (cut short, or its writer did not finish)"]
     assert {frame.height for frame in log.topics.values()} == {1000}
     rec.abort()

@@ -52,7 +52,7 @@ _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequ
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, record length, channel, entries length
 _MESSAGE_FIXED = 2 + 4 + 8 + 8  # record body bytes before the payload
 _FAST_MCAP_VERSIONS = ("1.6.0",)
-_TICK_TOPICS = 7  # messages per tick (the DESIGN topics) before any scene frame
+_TICK_TOPICS = 8  # messages per tick (the tick topics) before any scene frame
 
 ENVIRONMENT_COLOR = {"r": 0.55, "g": 0.55, "b": 0.6, "a": 1.0}
 ARM_COLOR = {"r": 0.95, "g": 0.6, "b": 0.1, "a": 1.0}
@@ -274,12 +274,12 @@ class McapSink:
         c = self.channels
         # the order of the messages write_block makes for each tick
         self._tick_channels = [c[tp.JOINT_STATE], c[tp.EE], c[tp.EE_DESIRED], c[tp.EE_REFERENCE],
-                               c[tp.WRENCH], c[tp.CONTACT], c[tp.SELECTION]]
+                               c[tp.WRENCH], c[tp.CONTACT], c[tp.SELECTION], c[tp.CONTROLLER_STATUS]]
         assert len(self._tick_channels) == _TICK_TOPICS == len(tp.TOPIC_FIELDS)
 
     def write_block(self, block: TickBlock) -> None:
         """Encode the block's ticks and write them as one chunk, in time order: per tick the
-        7 DESIGN topics, then the tick's Foxglove arm frame if it has one."""
+        8 tick topics, then the tick's Foxglove arm frame if it has one."""
         n = len(block.t_ns)
         q, qd, tau, tau_f = (block.q.tolist(), block.qd.tolist(), block.tau.tolist(),
                              block.tau_friction.tolist())
@@ -298,6 +298,8 @@ class McapSink:
                            "max_penetration": depth}
                           for (fy, fz, mx), touching, depth in zip(contact, in_contact, pen)]
         messages[6::k] = [{"s": s} for s in sel]
+        messages[7::k] = [{"fault": f, "saturated": s, "sensor_clipped": c}
+                          for f, s, c in zip(block.fault, block.saturated.tolist(), block.sensor_clipped.tolist())]
         payloads = _dumps_flat_objects(messages)
         channels = self._tick_channels * n
         times = np.repeat(np.asarray(block.t_ns, dtype=np.int64), _TICK_TOPICS).tolist()
@@ -324,8 +326,11 @@ class McapSink:
                 rows[row] = block.joints_yz[k].tolist()
         return rows
 
-    def finish(self) -> None:
-        """Write summary and footer, and close the file (flushed and fsynced)."""
+    def finish(self, outcome: Mapping[str, Any] | None = None) -> None:
+        """Write the ``outcome`` metadata record (if any), summary and footer, and close the file
+        (flushed and fsynced)."""
+        if outcome is not None:
+            self._writer.add_metadata("outcome", encode_metadata(outcome))
         with _chunk_compression():
             self._writer.finish()
         self._file.flush()

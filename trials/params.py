@@ -1,8 +1,9 @@
 """One trial's parameters: a flat, frozen record of every field a spec may set, with its default.
 
-This is the single place where trial-level defaults live. Scene, plant, sensor and controller
-objects are built from it in ``tasks.py`` and check their own physical validity there; this module
-checks names and types, so a misspelt field or a string where a number belongs is refused before
+This is the single place where trial-level defaults live, each with its help text (shown by
+``forcelab trial --help`` and in the docs). Scene, plant, sensor and controller objects are built
+from it in ``tasks.py`` and check their own physical validity there; this module checks names,
+types and plain ranges, so a misspelt field or a string where a number belongs is refused before
 anything runs.
 """
 
@@ -14,38 +15,45 @@ from dataclasses import asdict, dataclass, field, fields
 SCENES = ("peg", "plate")
 
 
+def _param(default, help: str, **kw):
+    return field(default=default, metadata={"help": help}, **kw)
+
+
 @dataclass(frozen=True)
 class TrialParams:
-    controller: str = "impedance_inner"
-    scene: str = "peg"
-    seed: int = 0
-    # peg (section 3.2): Table 2's clearance; the desired path runs misalignment_mm off the bore
-    # axis in Z (negative: below it). -14 mm is chosen so that impedance control's new reference
-    # rises ~1.4 cm above the original path (section 3.2.2); the paper does not state it.
-    clearance_mm: float = 0.5
-    misalignment_mm: float = -14.0
-    chamfer_mm: float = 15.0
-    # plate (section 3.3): the plate's initial tilt relative to the wall
-    tilt_deg: float = 3.0
-    # the approach: start approach_mm before the entry face / wall, cruise at speed_mps with 0.5 s
-    # ramps; 17.5 mm at 10 mm/s makes contact about 2 s after the start (section 3.2.2)
-    approach_mm: float = 17.5
-    speed_mps: float = 0.01
-    press_mm: float = 15.0  # plate: X_d continues this far past the wall's face
-    force_n: float = 10.0  # F_d along the push direction for the hybrid laws (plate)
-    hold_s: float = 1.0
-    # plant
-    friction: bool = True
-    env_stiffness_n_per_m: float = 0.0  # 0: rigid
-    contact_mu: float = -1.0  # < 0: the scene's default
-    sensor_noise_n: float = 0.3  # force noise std; the moment's is this times 1/30 m
-    sensor_lowpass_hz: float = 500.0
-    substeps: int = 10
-    # the controller's believed model
-    model_mass_scale: float = 1.0
-    gain_set: str = "default"  # which of the spec's gain sets gave ``gains`` (for comparisons)
-    gains: dict = field(default_factory=dict, compare=True, hash=False)
-    label: str = ""  # set by the grid from the axes beyond scene/clearance/tilt/controller/seed
+    controller: str = _param("impedance_inner", "the control law (a controller id)")
+    scene: str = _param("peg", "peg (insertion, section 3.2) or plate (contact stability, section 3.3)")
+    seed: int = _param(0, "the seed of the sensor noise, the trial's only randomness")
+    # peg: the paper's Table 2 clearance. -14 mm of misalignment is chosen so that impedance
+    # control's new reference rises ~1.4 cm above the original path (section 3.2.2): the paper does
+    # not state it, so that result is calibrated.
+    clearance_mm: float = _param(0.5, "peg: bore diameter less the 30 mm peg's (Table 2: 10, 1, 0.5, 0.01)")
+    misalignment_mm: float = _param(-14.0, "peg: offset of the desired path from the bore axis in Z (negative: below)")
+    chamfer_mm: float = _param(15.0, "peg: size of the bore's entry chamfer")
+    tilt_deg: float = _param(3.0, "plate: the plate's initial tilt relative to the wall")
+    # 17.5 mm at 10 mm/s with 0.5 s ramps makes contact about 2 s after the start (section 3.2.2):
+    # chosen to meet the paper's timing, so that result is calibrated too.
+    approach_mm: float = _param(17.5, "distance of the start before the entry face or wall")
+    speed_mps: float = _param(0.01, "cruise speed of the desired path (0.5 s ramps)")
+    press_mm: float = _param(15.0, "plate: how far X_d continues past the wall's face")
+    force_n: float = _param(10.0, "plate: F_d along the push direction for the hybrid laws")
+    hold_s: float = _param(1.0, "time the trial goes on after the desired path ends")
+    friction: bool = _param(True, "joint friction (Coulomb with stiction, and viscous) in the plant")
+    env_stiffness_n_per_m: float = _param(0.0, "stiffness of the spring the fixture is mounted on (0: rigid)")
+    contact_mu: float = _param(-1.0, "tool-environment friction coefficient (< 0: the scene's default)")
+    sensor_noise_n: float = _param(0.3, "wrist sensor force noise std (the moment's is this times 1/30 m)")
+    sensor_lowpass_hz: float = _param(500.0, "cut-off of the wrist sensor's internal low-pass")
+    substeps: int = _param(10, "physics substeps per 1 ms control tick")
+    model_mass_scale: float = _param(1.0, "the controller's believed masses and inertias over the true ones")
+    # safety: a real cell's envelope. A trial that leaves it ends 'diverged', its log kept.
+    fault_limit_s: float = _param(0.02, "how long a controller fault may persist before the trial ends diverged")
+    protective_stop_n: float = _param(
+        0.0, "protective stop: wrist force (|(fy, fz)| of the sensor's reading) that trips it (0: off)")
+    protective_stop_s: float = _param(0.01, "protective stop: how long the force must stay above the limit")
+    gain_set: str = _param("default", "which of the spec's gain sets gave the gains (set by the spec)")
+    gains: dict = field(default_factory=dict, compare=True, hash=False,
+                        metadata={"help": "gain overrides for the controller, by gain name"})
+    label: str = _param("", "set by the grid from the axes beyond scene/clearance/tilt/controller/seed")
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -68,10 +76,11 @@ class TrialParams:
             raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
         if self.scene not in SCENES:
             raise ValueError(f"spec field scene must be one of {', '.join(SCENES)}, got {self.scene!r}")
-        for name in ("approach_mm", "speed_mps", "hold_s", "sensor_lowpass_hz", "model_mass_scale"):
+        for name in ("approach_mm", "speed_mps", "hold_s", "sensor_lowpass_hz", "model_mass_scale",
+                     "fault_limit_s", "protective_stop_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"spec field {name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("press_mm", "force_n", "env_stiffness_n_per_m", "sensor_noise_n"):
+        for name in ("press_mm", "force_n", "env_stiffness_n_per_m", "sensor_noise_n", "protective_stop_n"):
             if getattr(self, name) < 0:
                 raise ValueError(f"spec field {name} must be >= 0, got {getattr(self, name)!r}")
         if self.seed < 0:
@@ -89,3 +98,4 @@ class TrialParams:
 
 
 FIELD_NAMES = tuple(f.name for f in fields(TrialParams))
+FIELD_HELP = {f.name: f.metadata["help"] for f in fields(TrialParams)}

@@ -52,6 +52,9 @@ class Tick:
     in_contact: whether the tool touches the environment; max_penetration: deepest
         penetration this tick [m].
     selection: diagonal of S over (y, z, theta), 1 = position-controlled.
+    fault: the controller's fault code ('' for none); saturated: per joint, whether its torque
+        was clipped at the actuator limit; sensor_clipped: whether the wrench reading was clipped
+        at the sensor's range.
     joints_yz: optional arm polyline for the scene views, (Y, Z) of base, joint 2, joint 3,
         flange and TCP (5 x 2) [m]; the arm is not drawn for ticks without it.
     """
@@ -69,6 +72,9 @@ class Tick:
     in_contact: bool
     max_penetration: float
     selection: Vec3
+    fault: str = ""
+    saturated: tuple[bool, bool, bool] = (False, False, False)
+    sensor_clipped: bool = False
     joints_yz: Sequence[Sequence[float]] | np.ndarray | None = None
 
 
@@ -98,6 +104,9 @@ class TickBlock:
     selection: np.ndarray
     in_contact: np.ndarray
     max_penetration: np.ndarray
+    fault: list[str]
+    saturated: np.ndarray  # (n, 3) bool
+    sensor_clipped: np.ndarray
     joints_rows: np.ndarray
     joints_yz: np.ndarray | None
 
@@ -136,6 +145,9 @@ class TickBlock:
             **vectors,
             in_contact=np.fromiter((bool(k.in_contact) for k in ticks), np.bool_, n),
             max_penetration=np.fromiter((k.max_penetration for k in ticks), np.float64, n),
+            fault=[str(k.fault) for k in ticks],
+            saturated=np.array([k.saturated for k in ticks], dtype=np.bool_).reshape(n, 3),
+            sensor_clipped=np.fromiter((bool(k.sensor_clipped) for k in ticks), np.bool_, n),
             joints_rows=np.asarray(rows, dtype=np.intp), joints_yz=joints,
         )
 
@@ -181,13 +193,13 @@ class TrialRecorder:
     metadata: the trial's parameters, stored in the MCAP metadata record ``trial`` (each
         top-level value JSON-encoded); must hold ``trial_id``, also the Rerun recording id.
     geometry: ``{"environment": {name: [(y, z), ...]}}``, polygons drawn in the scene views.
-    spawn: also stream to a live Rerun viewer (spawned if none is listening).
+    spawn: the gRPC URL of a live Rerun viewer to stream to as well (None: none).
     chunk_ticks: ticks per MCAP chunk and per Rerun send (also what a crash can lose).
     scene_every: the Foxglove arm is logged every scene_every-th tick (10 -> 100 Hz at 1 kHz).
     """
 
     def __init__(self, mcap_path: Path, rrd_path: Path | None, metadata: Mapping[str, Any],
-                 geometry: Mapping[str, Any], *, spawn: bool = False, chunk_ticks: int = 1000,
+                 geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = 1000,
                  scene_every: int = 10) -> None:
         trial_id = metadata.get("trial_id")
         if not isinstance(trial_id, str) or not trial_id:
@@ -211,7 +223,7 @@ class TrialRecorder:
         if self.rrd_path is not None:
             try:
                 self._rerun = RerunSink(partial_path(self.rrd_path), trial_id, environment,
-                                        spawn=spawn)
+                                        live=spawn)
             except BaseException:
                 self.abort()
                 raise
@@ -254,14 +266,15 @@ class TrialRecorder:
         self._last_t = float(block.t[-1])
         self._ticks = []
 
-    def finish(self) -> None:
-        """Write what is buffered, complete both files and give them their final names."""
+    def finish(self, outcome: Mapping[str, Any] | None = None) -> None:
+        """Write what is buffered, complete both files and give them their final names.
+        ``outcome`` (how the trial ended) is stored as the MCAP metadata record ``outcome``."""
         if self._state != "open":
             raise RuntimeError(f"finish() on a recorder that is {self._state}")
         self._flush()
         renamed_rrd = False
         try:
-            self._mcap.finish()
+            self._mcap.finish(outcome)
             if self._rerun is not None:
                 self._rerun.finish()
                 os.replace(partial_path(self.rrd_path), self.rrd_path)

@@ -22,6 +22,7 @@ Entity paths (the same in every trial; world frame, SI units):
 | `plots/contact/max_penetration`   | Scalars (1)   | deepest penetration [m]                      |
 | `plots/joints/tau`                | Scalars (3)   | commanded torques tau0..tau2 [N*m]           |
 | `plots/joints/tau_friction`       | Scalars (3)   | plant friction torques [N*m]                 |
+| `plots/controller_status`         | Scalars (5)   | saturated per joint, sensor clipped, fault (1 = yes) |
 
 Rerun's 2D views draw +y downwards and ignore view coordinates (rerun-io/rerun#1387), hence the
 static reflection at ``scene/world``: everything under it is logged in true world (Y, Z).
@@ -57,6 +58,7 @@ IN_CONTACT = "plots/contact/in_contact"
 PENETRATION = "plots/contact/max_penetration"
 TAU = "plots/joints/tau"
 TAU_FRICTION = "plots/joints/tau_friction"
+CONTROLLER_STATUS = "plots/controller_status"
 
 _ACTUAL, _DESIRED, _REFERENCE = (230, 120, 20), (40, 110, 220), (40, 170, 80)
 _SENSOR, _CONTACT = (200, 60, 160), (90, 90, 90)
@@ -65,6 +67,7 @@ _POSE_UNITS = {"y": "m", "z": "m", "theta": "rad"}
 _FORCE_UNITS = {"fy": "N", "fz": "N", "mx": "N*m"}
 
 
+LIVE_FLUSH_TIMEOUT_S = 2.0
 WORKSPACE_MARGIN_M = 0.15  # room for the elbow, above the fixture
 CONTACT_MARGIN_M = 0.015
 
@@ -98,6 +101,7 @@ def generate_blueprint(environment: Mapping[str, Sequence[Sequence[float]]]) -> 
                            contents=[f"+ /{SELECTION}", f"+ /{IN_CONTACT}"]),
         rrb.TimeSeriesView(origin="plots/joints", name="joint torques [N*m]"),
         rrb.TimeSeriesView(origin=PENETRATION, name="max penetration [m]"),
+        rrb.TimeSeriesView(origin=CONTROLLER_STATUS, name="controller status [1 = yes]"),
     ]
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -113,25 +117,31 @@ def generate_blueprint(environment: Mapping[str, Sequence[Sequence[float]]]) -> 
 
 
 class RerunSink:
-    """Writes one trial's ``.rrd`` at ``path`` (the recorder's ``.partial`` name)."""
+    """Writes one trial's ``.rrd`` at ``path`` (the recorder's ``.partial`` name) and, with ``live``
+    (a viewer's gRPC URL), streams the same recording to that viewer. The live stream is a
+    recording of its own, so a viewer that goes away costs the live view only, never the file."""
 
     def __init__(self, path: Path, trial_id: str,
                  environment: Mapping[str, Sequence[Sequence[float]]], *,
-                 spawn: bool = False) -> None:
+                 live: str | None = None) -> None:
         self.path = Path(path)
-        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
         blueprint = generate_blueprint(environment)
-        if spawn:
-            rr.spawn(connect=False)
-            self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(),
-                               default_blueprint=blueprint)
-        else:
-            self.rec.save(self.path, default_blueprint=blueprint)
-        self.rec.send_recording_name(trial_id)
-        self._log_static(environment)
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
+        self.rec.save(self.path, default_blueprint=blueprint)
+        self.live = None
+        if live is not None:
+            self.live = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
+            self.live.set_sinks(rr.GrpcSink(live), default_blueprint=blueprint)
+        for rec in self._streams():
+            rec.send_recording_name(trial_id)
+            self._log_static(rec, environment)
 
-    def _log_static(self, environment: Mapping[str, Sequence[Sequence[float]]]) -> None:
-        log = self.rec.log
+    def _streams(self) -> list[rr.RecordingStream]:
+        return [self.rec] if self.live is None else [self.rec, self.live]
+
+    @staticmethod
+    def _log_static(rec: rr.RecordingStream, environment: Mapping[str, Sequence[Sequence[float]]]) -> None:
+        log = rec.log
         log(WORLD, rr.Transform3D(mat3x3=[[1, 0, 0], [0, -1, 0], [0, 0, 1]]), static=True)
         for name, vertices in environment.items():
             loop = [*map(tuple, vertices), tuple(vertices[0])]
@@ -160,11 +170,19 @@ class RerunSink:
             static=True)
         log(TAU_FRICTION, rr.SeriesLines(names=[f"tau_friction{i}" for i in range(3)],
                                          colors=list(_JOINTS)), static=True)
+        log(CONTROLLER_STATUS, rr.SeriesLines(
+            names=[f"saturated{i}" for i in range(3)] + ["sensor clipped", "fault"],
+            colors=[*_JOINTS, _SENSOR, _CONTACT]), static=True)
 
     def write_block(self, block: TickBlock) -> None:
-        """Send the block's ticks column-wise: one send_columns per entity."""
+        """Send the block's ticks column-wise: one send_columns per entity, to each stream."""
+        for rec in self._streams():
+            self._send_block(rec, block)
+
+    @staticmethod
+    def _send_block(rec: rr.RecordingStream, block: TickBlock) -> None:
         n = len(block.t)
-        send = self.rec.send_columns
+        send = rec.send_columns
         index = [rr.TimeColumn(TIMELINE, duration=block.t)]
 
         def series(entity: str, values: np.ndarray) -> None:
@@ -182,6 +200,9 @@ class RerunSink:
         series(PENETRATION, block.max_penetration.reshape(n, 1))
         series(TAU, block.tau)
         series(TAU_FRICTION, block.tau_friction)
+        faulted = np.fromiter((bool(f) for f in block.fault), np.float64, n)
+        series(CONTROLLER_STATUS, np.column_stack((block.saturated.astype(np.float64),
+                                                   block.sensor_clipped.astype(np.float64), faulted)))
 
         tcp = np.stack((block.ee[:, :2], block.ee_desired[:, :2], block.ee_reference[:, :2]),
                        axis=1)
@@ -199,7 +220,21 @@ class RerunSink:
         footer ("Missing RRD footer" from ``rerun rrd verify``); ``disconnect()`` writes it."""
         self.rec.flush()
         self.rec.disconnect()
+        self._close_live()
 
     def close(self) -> None:
         """Stop logging (abort); the caller deletes the file."""
         self.rec.disconnect()
+        self._close_live()
+
+    def _close_live(self) -> None:
+        """Hand the live stream's last data to the viewer, for a bounded time: a viewer that went
+        away loses the rest of this trial's live view, and the trial goes on."""
+        if self.live is None:
+            return
+        try:
+            self.live.flush(timeout_sec=LIVE_FLUSH_TIMEOUT_S)
+        except Exception:  # noqa: BLE001 - the live view is best effort; the .rrd is complete
+            pass
+        self.live.disconnect()
+        self.live = None

@@ -1,11 +1,18 @@
 """One trial, end to end: build the plant and the controller from the trial's parameters, close
 the loop for the trial's duration and stream every tick to MCAP and Rerun.
 
-The only place where plant, controller and recorder meet. A trial whose simulation goes wrong
-(non-finite state, a joint spinning past ``RUNAWAY_RAD_S``, the tool leaving the workspace) stops
-there, keeps its log up to that point under its final name, and is reported ``failed`` with the
-reason; a bug (any other exception) leaves no log and is reported ``failed`` too. Either way the
-batch goes on.
+The only place where plant, controller and recorder meet. A trial ends in one of three outcomes:
+
+- ``ok``: it ran its course;
+- ``diverged``: the physics left the safe envelope, which is a result, not a bug: a non-finite
+  state, a joint spinning past ``RUNAWAY_RAD_S``, the tool leaving the workspace, a controller
+  fault held longer than ``fault_limit_s``, or a protective stop (the wrist force above
+  ``protective_stop_n`` for ``protective_stop_s``: the drives are cut, the brakes hold the arm, and
+  the trial logs ``BRAKED_LOG_S`` more before it ends). Its log is kept, complete, up to there;
+- ``error``: the software failed (any other exception): no log under a final name.
+
+The reason and the time of the event go into the index row and into the log's ``outcome``
+metadata record. Either way the batch goes on.
 """
 
 from __future__ import annotations
@@ -27,10 +34,16 @@ from .tasks import TrialSetup, build, make_controller
 
 RUNAWAY_RAD_S = 50.0  # far beyond any commanded motion: a blown-up simulation or controller
 ARM_EVERY_TICKS = 10  # the arm's drawing at 100 Hz is enough for the viewers
+BRAKED_LOG_S = 0.2  # after a protective stop: long enough to see the arm brake to rest
+OUTCOMES = ("ok", "diverged", "error")
 
 
-class TrialFailed(Exception):
-    """The simulation left the physically plausible: the trial stops and is recorded as failed."""
+class TrialDiverged(Exception):
+    """The physics left the safe envelope at ``t_s``: the trial stops, its log kept."""
+
+    def __init__(self, reason: str, t_s: float) -> None:
+        super().__init__(reason)
+        self.reason, self.t_s = reason, t_s
 
 
 def software_versions() -> dict:
@@ -66,11 +79,14 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
     }
 
 
-def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, spawn: bool = False) -> dict:
-    """Run one trial; with ``record`` its log goes to ``rundir/trials``. Returns the index row:
-    trial_id, status ('ok' | 'failed'), error, wall_s, sim_s, ticks."""
+def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, spawn: str | None = None) -> dict:
+    """Run one trial; with ``record`` its log goes to ``rundir/trials`` (and, with ``spawn``, a
+    viewer's gRPC URL, live to that viewer). Returns the index row:
+    trial_id, status (one of ``OUTCOMES``), reason ('' when ok), stop_t_s (the simulation time
+    of the event that ended a diverged trial, else None), wall_s, sim_s, ticks."""
     started = time.perf_counter()
-    row = {"trial_id": params.trial_id, "status": "ok", "error": "", "wall_s": 0.0, "sim_s": 0.0, "ticks": 0}
+    row = {"trial_id": params.trial_id, "status": "ok", "reason": "", "stop_t_s": None,
+           "wall_s": 0.0, "sim_s": 0.0, "ticks": 0}
     setup = build(params)
     plant = Plant(setup.arm, setup.scene, setup.q0, physics=setup.physics, sensor=setup.sensor, seed=params.seed)
     controller = make_controller(setup)
@@ -84,43 +100,76 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
     count = 0
     reach_limit = sum(link.length_m for link in setup.arm.links) + setup.arm.tool.length_m + 0.1
     base_y, base_z = setup.arm.base_yz_m
+    dt = setup.physics.dt
+    # the envelope's clocks: when the current fault began, when the force first exceeded the stop
+    # limit, and the protective stop itself (its reason and time) once tripped
+    fault_since = over_since = None
+    stop_limit = params.protective_stop_n
+    tripped: tuple[str, float] | None = None
 
     def on_tick(ref, command, observation) -> None:
-        nonlocal count
+        nonlocal count, fault_since, over_since, tripped
+        t = observation.t
         qd = observation.qd
         rates = qd.tolist()  # floats: these checks run every tick
         if not math.isfinite(sum(observation.q.tolist()) + sum(rates)):
-            raise TrialFailed(f"non-finite joint state at t = {observation.t:.3f} s")
+            raise TrialDiverged(f"non-finite joint state at t = {t:.3f} s", t)
         if max(abs(r) for r in rates) > RUNAWAY_RAD_S:
-            raise TrialFailed(f"runaway: a joint passed {RUNAWAY_RAD_S:g} rad/s at t = {observation.t:.3f} s")
+            raise TrialDiverged(f"runaway: a joint passed {RUNAWAY_RAD_S:g} rad/s at t = {t:.3f} s", t)
         tcp_y, tcp_z, _ = observation.ee.tolist()
         if math.hypot(tcp_y - base_y, tcp_z - base_z) > reach_limit:
-            raise TrialFailed(f"the tool left the workspace at t = {observation.t:.3f} s")
+            raise TrialDiverged(f"the tool left the workspace at t = {t:.3f} s", t)
         if recorder is not None:
             recorder.append(Tick(
-                t=observation.t, q=observation.q, qd=qd, tau=command.tau, tau_friction=observation.tau_friction,
+                t=t, q=observation.q, qd=qd, tau=command.tau, tau_friction=observation.tau_friction,
                 ee=observation.ee, ee_desired=ref.x, ee_reference=command.x_reference,
                 wrench=observation.wrench_sensor, contact=observation.contact_wrench,
                 in_contact=observation.n_contacts > 0, max_penetration=observation.max_penetration_m,
-                selection=command.selection,
+                selection=command.selection, fault=command.fault, saturated=command.saturated,
+                sensor_clipped=command.sensor_clipped,
                 joints_yz=plant.joint_points() if count % ARM_EVERY_TICKS == 0 else None,
             ))
         count += 1
+        if tripped is not None:
+            if t - tripped[1] >= BRAKED_LOG_S - dt / 2:
+                raise TrialDiverged(*tripped)
+            return
+        if not command.fault:
+            fault_since = None
+        elif fault_since is None:
+            fault_since = t
+        elif t - fault_since >= params.fault_limit_s - dt / 2:
+            raise TrialDiverged(f"controller fault {command.fault} held for {params.fault_limit_s * 1000:g} ms "
+                                f"from t = {fault_since:.3f} s", fault_since)
+        if stop_limit > 0:
+            fy, fz, _ = observation.wrench_sensor.tolist()
+            force = math.hypot(fy, fz)
+            if force <= stop_limit:
+                over_since = None
+            elif over_since is None:
+                over_since = t
+            if over_since is not None and t - over_since >= params.protective_stop_s - dt / 2:
+                plant.engage_brakes()
+                tripped = (f"protective stop: wrist force {force:.1f} N above {stop_limit:g} N for "
+                           f"{params.protective_stop_s * 1000:g} ms at t = {t:.3f} s", t)
 
     try:
         run_loop(plant, controller, setup.reference, n_ticks, on_tick)
-    except TrialFailed as failure:
-        row.update(status="failed", error=str(failure))
-    except Exception as error:  # a bug: no log under a final name, the batch goes on
+        if tripped is not None:  # tripped in the trial's last ticks
+            raise TrialDiverged(*tripped)
+    except TrialDiverged as event:
+        row.update(status="diverged", reason=event.reason, stop_t_s=event.t_s)
+    except Exception as error:  # the software failed: no log under a final name, the batch goes on
         if recorder is not None:
             recorder.abort()
-        row.update(status="failed", error=f"{type(error).__name__}: {error}", ticks=count,
+        row.update(status="error", reason=f"{type(error).__name__}: {error}", ticks=count,
                    wall_s=time.perf_counter() - started)
         return row
+    row.update(ticks=count, sim_s=count * dt)
     if recorder is not None:
-        recorder.finish()
-    row.update(ticks=count, sim_s=count * setup.physics.dt, wall_s=time.perf_counter() - started)
+        recorder.finish({key: row[key] for key in ("status", "reason", "stop_t_s", "ticks", "sim_s")})
+    row["wall_s"] = time.perf_counter() - started
     return row
 
 
-__all__ = ["run_trial", "TrialFailed"]
+__all__ = ["OUTCOMES", "TrialDiverged", "run_trial"]

@@ -12,6 +12,7 @@ Every topic is JSON-encoded (message encoding ``json``) and described by a JSON 
 | `/wrench`       | `forcelab.PlanarWrench` | `fy`, `fz`, `mx`                              |
 | `/contact`      | `forcelab.Contact`      | `fy`, `fz`, `mx`, `in_contact`, `max_penetration` |
 | `/selection`    | `forcelab.Selection`    | `s` (list of 3)                               |
+| `/controller_status` | `forcelab.ControllerStatus` | `fault`, `saturated` (3 booleans), `sensor_clipped` |
 | `/scene`        | `foxglove.SceneUpdate`  | Foxglove 3D-panel scene (environment, arm)    |
 
 JSON has no NaN or infinity: a non-finite number is written as ``null`` (orjson's rule).
@@ -37,6 +38,7 @@ EE_REFERENCE = "/ee_reference"
 WRENCH = "/wrench"
 CONTACT = "/contact"
 SELECTION = "/selection"
+CONTROLLER_STATUS = "/controller_status"
 SCENE = "/scene"
 
 #: The DESIGN topics and their fields, in the order each message writes them.
@@ -48,6 +50,7 @@ TOPIC_FIELDS: dict[str, tuple[str, ...]] = {
     WRENCH: ("fy", "fz", "mx"),
     CONTACT: ("fy", "fz", "mx", "in_contact", "max_penetration"),
     SELECTION: ("s",),
+    CONTROLLER_STATUS: ("fault", "saturated", "sensor_clipped"),
 }
 
 FOXGLOVE_FRAME = "world"
@@ -127,6 +130,25 @@ SELECTION_SCHEMA = _object(
                   "interpolating [1]." + _NULL_NOTE)},
 )
 
+#: The controller's fault codes (controllers.signals.FAULT_CODES); '' is none. Kept here as data,
+#: so the log's schema does not depend on importing the controllers.
+FAULT_CODES = ("non_finite_joint_state", "non_finite_wrench", "singular_jacobian", "non_finite_torque")
+
+CONTROLLER_STATUS_SCHEMA = _object(
+    "forcelab.ControllerStatus",
+    "What the controller reported with its torques this tick.",
+    {
+        "fault": {"type": "string", "enum": ["", *FAULT_CODES],
+                  "description": "Why the controller could not use its inputs or form a torque, "
+                  "holding its last torque instead ('' when none)."},
+        "saturated": {"type": "array", "items": {"type": "boolean"}, "minItems": 3, "maxItems": 3,
+                      "description": "Per joint, whether the commanded torque was clipped at the "
+                      "actuator limit."},
+        "sensor_clipped": {"type": "boolean", "description": "Whether the wrist sensor's reading "
+                           "was at its measuring range on some axis (and clipped to it)."},
+    },
+)
+
 #: Schema of each DESIGN topic (three topics share forcelab.PlanarPose).
 TOPIC_SCHEMAS: dict[str, dict[str, Any]] = {
     JOINT_STATE: JOINT_STATE_SCHEMA,
@@ -136,6 +158,7 @@ TOPIC_SCHEMAS: dict[str, dict[str, Any]] = {
     WRENCH: PLANAR_WRENCH_SCHEMA,
     CONTACT: CONTACT_SCHEMA,
     SELECTION: SELECTION_SCHEMA,
+    CONTROLLER_STATUS: CONTROLLER_STATUS_SCHEMA,
 }
 
 

@@ -29,12 +29,9 @@ def minimum_jerk(x0: np.ndarray, x1: np.ndarray, duration_s: float, t: float) ->
 def cruise_distance(distance_m: float, speed_mps: float, ramp_s: float, t: float) -> tuple[float, float, float]:
     """Travel along a line: speed ramps up over ``ramp_s`` as a raised cosine, cruises at
     ``speed_mps`` and ramps down to stop after ``distance_m``. Returns (s, s', s'') at time t."""
-    if not (distance_m > 0 and speed_mps > 0 and ramp_s > 0):
-        raise ValueError(f"cruise needs distance, speed and ramp > 0, got {distance_m!r}, {speed_mps!r}, {ramp_s!r}")
+    _check_cruise(distance_m, speed_mps, ramp_s)
     ramp_distance = speed_mps * ramp_s / 2
     cruise_s = distance_m / speed_mps - ramp_s
-    if cruise_s < 0:
-        raise ValueError(f"a {distance_m} m move cannot reach {speed_mps} m/s with {ramp_s} s ramps")
     end_s = cruise_s + 2 * ramp_s
     w = math.pi / ramp_s
     if t <= 0:
@@ -50,5 +47,16 @@ def cruise_distance(distance_m: float, speed_mps: float, ramp_s: float, t: float
     return distance_m, 0.0, 0.0
 
 
+def _check_cruise(distance_m: float, speed_mps: float, ramp_s: float) -> None:
+    if not (distance_m > 0 and speed_mps > 0 and ramp_s > 0):
+        raise ValueError(f"cruise needs distance, speed and ramp > 0, got {distance_m!r}, {speed_mps!r}, {ramp_s!r}")
+    if distance_m < speed_mps * ramp_s:
+        raise ValueError(f"speed_mps {speed_mps:g} cannot be reached on a {distance_m * 1000:.3g} mm path with "
+                         f"{ramp_s:g} s ramps (needs >= {speed_mps * ramp_s * 1000:.3g} mm): lower speed_mps or "
+                         "lengthen the path (approach_mm, press_mm)")
+
+
 def cruise_duration(distance_m: float, speed_mps: float, ramp_s: float) -> float:
+    """How long the cruise of ``cruise_distance`` takes; ValueError if it is not feasible."""
+    _check_cruise(distance_m, speed_mps, ramp_s)
     return distance_m / speed_mps + ramp_s
