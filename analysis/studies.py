@@ -1,10 +1,12 @@
 """Studies beyond the paper: metrics aggregated over seeds, per controller and condition.
 
 A *condition* is one combination of the trial parameters a study varies (``CONDITION_COLUMNS``:
-scene, clearance, tilt and the study axes ``STUDY_AXES``); the seeds of a condition are its
-repetitions (in forcelab a seed draws the wrist sensor's noise, nothing else). Definitions:
+scene, clearance, tilt and the study axes ``STUDY_AXES``); the distinct seeds of a condition are its
+repetitions (in forcelab a seed draws the wrist sensor's noise, nothing else). Two trials of one
+controller, condition and seed are one experiment (a one-at-a-time sweep's shared nominal point)
+and count once. Definitions:
 
-- success rate: k/n over the condition's trials whose ``success`` is not null (a failed trial
+- success rate: k/n over the condition's trials whose ``success`` is not null (a diverged trial
   counts as a failure; an unfinished log is left out), with the **Wilson score interval** at 95 %
   (z = 1.959964): (p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n).
 - medians (``peak_contact_force_n``, ``insertion_time_s``): the median of the non-null values,
@@ -110,11 +112,11 @@ def nominal_values(metrics: pl.DataFrame) -> dict[str, Any]:
 
 
 def max_seeds(metrics: pl.DataFrame) -> int:
-    """The largest number of trials sharing a controller and condition."""
+    """The largest number of distinct seeds sharing a controller and condition."""
     keys = ["controller", *_present(metrics, CONDITION_COLUMNS)]
     if metrics.height == 0:
         return 0
-    return int(metrics.group_by(keys).len()["len"].max())
+    return int(metrics.group_by(keys).agg(pl.col("seed").n_unique())["seed"].max())
 
 
 def is_study(metrics: pl.DataFrame) -> bool:
@@ -131,6 +133,7 @@ def aggregate(metrics: pl.DataFrame, by: tuple[str, ...] | None = None) -> pl.Da
     rows = []
     for group, part in metrics.group_by(keys, maintain_order=True):
         row = dict(zip(keys, group))
+        part = part.unique(subset=["seed"], keep="first", maintain_order=True)  # one experiment, once
         outcome = [v for v in part["success"].to_list() if v is not None]
         k, n = int(sum(bool(v) for v in outcome)), len(outcome)
         low, high = wilson(k, n)

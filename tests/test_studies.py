@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import polars as pl
@@ -31,7 +32,10 @@ def test_robustness_grid():
 
 def test_sensitivity_grid_is_one_at_a_time():
     trials = load("sensitivity").validate()
-    assert len(trials) == CONTROLLERS * (2 + 4 + 3 + 3) * 2
+    # the nominal point is shared by the four sweeps: one experiment, run once
+    assert len(trials) == CONTROLLERS * (2 + 4 + 3 + 3 - 3) * 2
+    experiments = [dataclasses.replace(t, label="") for t in trials]
+    assert len(set(experiments)) == len(experiments)
     nominal = {"friction": True, "sensor_noise_n": 0.3, "env_stiffness_n_per_m": 0.0, "model_mass_scale": 1.0}
     for t in trials:
         off = [k for k, v in nominal.items() if getattr(t, k) != v]
@@ -108,6 +112,17 @@ def _synthetic():
         rows.append({"controller": "joint_pd", "seed": s, "success": s < 2,
                      "peak_contact_force_n": 0.1, "insertion_time_s": 0.5 if s < 2 else None})
     return _table(rows)
+
+
+def test_a_shared_nominal_point_counts_once():
+    """The same experiment logged under two sweeps' labels (same controller, condition and seed) is
+    one sample: 2 seeds give n = 2 and the interval of 2/2, not n = 4."""
+    rows = [{"controller": "hybrid_pf", "seed": s, "success": True, "peak_contact_force_n": 3.0, "label": label}
+            for s in (0, 1) for label in ("frictiontrue", "sensor_noise_n0.3")]
+    agg = studies.aggregate(_table(rows)).row(0, named=True)
+    assert (agg["n"], agg["successes"]) == (2, 2)
+    assert round(agg["success_lo"], 2) == 0.34 and agg["peak_contact_force_n_n"] == 2
+    assert studies.max_seeds(_table(rows)) == 2
 
 
 def test_aggregate_and_rank_by_construction():

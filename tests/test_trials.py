@@ -15,7 +15,9 @@ import pytest
 from mcap.reader import make_reader
 
 from analysis.logs import read_trial
-from trials.batch import read_index, run_batch
+from trials.batch import run_batch
+from trials.errors import BadInput
+from trials.rundir import read_index
 from trials.params import TrialParams
 from trials.rundir import trial_is_complete, trial_paths
 from trials.runner import run_trial
@@ -74,15 +76,18 @@ def test_extra_grid_axes_join_the_trial_id():
     assert "plate-t3deg-hybrid_impedance-s0-frictionfalse" in ids
 
 
+GRID = "[[grid]]\ncontroller = ['impedance_inner']\n"
+
+
 @pytest.mark.parametrize("text, message", [
-    ("[defaults]\nclearence_mm = 1.0\n", "unknown field defaults.clearence_mm"),
-    ("[defaults]\nclearance_mm = -1.0\n", "clearance_mm must be > 0, got -1.0"),
-    ("[defaults]\nclearance_mm = 'wide'\n", "clearance_mm must be a float"),
+    ("[defaults]\nclearence_mm = 1.0\n" + GRID, "unknown field defaults.clearence_mm"),
+    ("[defaults]\nclearance_mm = -1.0\n" + GRID, "clearance_mm must be > 0, got -1.0"),
+    ("[defaults]\nclearance_mm = 'wide'\n" + GRID, "clearance_mm must be a float"),
     ("[[grid]]\ncontroller = ['pid']\n", "controller must be one of"),
     ("[[grid]]\ntilt_deg = []\n", "grid[0].tilt_deg must be a non-empty list"),
     ("[gains.pid]\nkp = 1.0\n", "gains.pid: controller must be one of"),
     ("[gains.hybrid_pf]\nkpff = 1.0\n[[grid]]\ncontroller = ['hybrid_pf']\n", "gains.kpff is not a gain"),
-    ("[defaults]\nscene = 'plate'\ntilt_deg = 60.0\n", "tilt_deg must be within"),
+    ("[defaults]\nscene = 'plate'\ntilt_deg = 60.0\n" + GRID, "tilt_deg must be within"),
     ("seeds = [1]\n", "unknown top-level field 'seeds'"),
     ("[defaults\n", "not valid TOML"),
     ("[[grid]]\nscene = ['plate']\nclearance_mm = [1.0, 2.0]\n", "share the id"),
@@ -105,7 +110,7 @@ def test_one_and_two_workers_give_the_same_results(tmp_path):
     spec = parse(SHORT)
     for workers in (1, 2):
         summary = run_batch(spec, tmp_path / f"w{workers}", workers=workers)
-        assert (summary.ok, summary.failed) == (4, 0)
+        assert (summary.ok, summary.diverged, summary.error) == (4, 0, 0)
     assert run_payloads(tmp_path / "w1") == run_payloads(tmp_path / "w2")
     index = pl.read_parquet(tmp_path / "w2" / "index.parquet")
     assert set(index["status"]) == {"ok"} and index.height == 4
@@ -185,29 +190,18 @@ def test_ctrl_c_stops_the_pool_keeping_only_complete_logs_under_final_names(tmp_
 def test_a_different_spec_is_refused_unless_forced(tmp_path):
     run_batch(parse(SHORT), tmp_path, workers=1)
     other = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
-    with pytest.raises(SpecError, match="holds a run of a different spec"):
+    with pytest.raises(BadInput, match="holds a run of a different spec"):
         run_batch(other, tmp_path, workers=1)
     assert len(read_index(tmp_path)) == 4  # nothing lost
     summary = run_batch(other, tmp_path, workers=1, force=True)
     assert (summary.ok, summary.skipped) == (2, 0)
 
 
-def test_bad_command_lines_exit_2_with_one_line(tmp_path):
-    cli = [sys.executable, "-m", "trials.cli"]
-    for args, message in ((["run", "--out", str(tmp_path), "--workers", "0"], "--workers must be >= 1"),
-                          (["run", "missing.toml", "--out", str(tmp_path)], "no such file or preset"),
-                          (["trial", "--out", str(tmp_path), "--clearance-mm", "-2"], "clearance_mm must be > 0"),
-                          (["run"], "required: --out")):
-        result = subprocess.run(cli + args, capture_output=True, text=True, timeout=60)
-        assert result.returncode == 2, (args, result.stderr)
-        assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
-
-
 def test_two_trials_through_the_ray_executor(tmp_path):
     pytest.importorskip("ray", reason="Ray is the optional executor: pip install 'forcelab[ray]'")
     spec = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
     summary = run_batch(spec, tmp_path / "ray", workers=2, executor="ray")
-    assert (summary.ok, summary.failed) == (2, 0)
+    assert (summary.ok, summary.diverged, summary.error) == (2, 0, 0)
     run_batch(spec, tmp_path / "local", workers=1)
     assert run_payloads(tmp_path / "ray") == run_payloads(tmp_path / "local")
 

@@ -1,35 +1,42 @@
 """A batch: the run directory, what is already done, and the executors that run the rest.
 
     RUNDIR/spec.toml               the spec that was run (as given)
-    RUNDIR/index.parquet           one row per trial: trial_id, parameters, status, error, times
+    RUNDIR/index.parquet           one row per trial: trial_id, parameters, status, reason, times
     RUNDIR/trials/<id>.mcap|.rrd   the logs, under their final names only when complete
 
-Resuming: a trial counts as done when its index row says failed (a deterministic failure would
-only repeat) or says ok and its log still reads to its summary (a truncated copy is not done);
-everything else is run again. A different spec in an existing RUNDIR is refused
-unless ``force``. The index is rewritten atomically after every trial, so a killed batch loses at
-most the trials in flight; Ctrl-C cancels what has not started and leaves no partial file under a
-final name.
+A run owns its directory while it runs (``RunLock``): a second run into it is refused, a lock left
+by a dead run is taken over. Resuming: a trial counts as done when its index row says ok or
+diverged and its log still reads to its summary (a truncated copy is not done); an ``error`` row is
+run again (the software may have been fixed). A different spec in an existing RUNDIR is refused
+unless ``force``, which removes the previous spec's trials. The index is rewritten atomically after
+every trial, so a killed batch loses at most the trials in flight. On Ctrl-C the workers are killed
+at once, the partial files they leave are removed, and any complete log that finished in the
+meantime is entered in the index from its own ``outcome`` record: every final-named log is in the
+index, and nothing partial carries a final name.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
+import socket
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import polars as pl
-
 from . import pool
+from .errors import BadInput
 from .params import TrialParams
-from .rundir import trial_is_complete, trial_paths
+from .rundir import (RunLock, log_outcome, read_index, trial_is_complete, trial_paths, write_atomically,
+                     write_index)
 from .spec import Spec, SpecError, parse
 
 EXECUTORS = ("local", "ray")
+RAY_CONNECT_TIMEOUT_S = 5.0
+PARTIAL_SUFFIX = ".partial"
 
 
 @dataclass
@@ -37,9 +44,12 @@ class BatchSummary:
     total: int
     skipped: int = 0
     ok: int = 0
-    failed: int = 0
+    diverged: int = 0
+    error: int = 0
+    removed: int = 0  # trials of a previous spec removed by --force
+    stale_lock: str | None = None  # the holder of a stale lock that was taken over
     wall_s: float = 0.0
-    failures: list = field(default_factory=list)
+    events: list = field(default_factory=list)  # (trial_id, status, reason) of every trial not ok
 
 
 def index_row(params: TrialParams, result: dict) -> dict:
@@ -49,50 +59,70 @@ def index_row(params: TrialParams, result: dict) -> dict:
     return row
 
 
-def write_index(rundir: Path, rows: dict[str, dict]) -> None:
-    path = rundir / "index.parquet"
-    tmp = path.with_suffix(".parquet.tmp")
-    pl.DataFrame(list(rows.values())).write_parquet(tmp)
-    os.replace(tmp, path)
-
-
-def read_index(rundir: Path) -> dict[str, dict]:
-    path = rundir / "index.parquet"
-    if not path.exists():
-        return {}
+def check_rundir(rundir: Path) -> Path:
+    """The run directory as an absolute path, created if needed; BadInput if it cannot be used."""
+    rundir = Path(rundir).absolute()
+    if rundir.exists() and not rundir.is_dir():
+        raise BadInput(f"--out {rundir}: exists and is not a directory")
     try:
-        return {row["trial_id"]: row for row in pl.read_parquet(path).to_dicts()}
-    except Exception as error:
-        raise SpecError(f"{path}: unreadable index ({error}); move it away or pass --force") from None
+        (rundir / "trials").mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise BadInput(f"--out {rundir}: cannot create it ({error.strerror})") from None
+    for folder in (rundir, rundir / "trials"):
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise BadInput(f"--out {folder}: not writable")
+    return rundir
 
 
-def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], dict[str, dict]]:
-    """Check RUNDIR against the spec; returns (trials to run, rows already done)."""
+def _remove_trial_files(rundir: Path, keep: set[str]) -> int:
+    """Delete the logs of trials not in ``keep``; returns how many trials had files."""
+    removed = set()
+    for path in (rundir / "trials").iterdir():
+        trial_id = path.name.split(".", 1)[0]
+        if trial_id not in keep and path.suffix in (".mcap", ".rrd", PARTIAL_SUFFIX):
+            path.unlink(missing_ok=True)
+            removed.add(trial_id)
+    return len(removed)
+
+
+def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], dict[str, dict], int]:
+    """Check RUNDIR against the spec; returns (trials to run, rows already done, trials removed)."""
     trials = spec.validate()
-    rundir.mkdir(parents=True, exist_ok=True)
-    spec_path = rundir / "spec.toml"
-    if spec_path.exists() and not force:
-        try:
-            previous = parse(spec_path.read_text(), str(spec_path))
-        except SpecError:
-            previous = None
-        if previous is None or previous.canonical() != spec.canonical():
-            raise SpecError(f"{rundir}: holds a run of a different spec; use another --out or pass --force")
-    if force or not spec_path.exists():
-        tmp = spec_path.with_suffix(".toml.tmp")
-        tmp.write_text(spec.text)
-        os.replace(tmp, spec_path)
-    done = {}
     wanted = {t.trial_id for t in trials}
-    for trial_id, row in read_index(rundir).items():
-        if trial_id not in wanted or force:
-            continue
-        if row.get("status") == "failed" or trial_is_complete(trial_paths(rundir, trial_id)[0]):
+    spec_path = rundir / "spec.toml"
+    previous_rows = read_index(rundir)
+    same_spec = False
+    if spec_path.exists():
+        try:
+            previous = parse(spec_path.read_text(encoding="utf-8"), str(spec_path))
+            same_spec = previous.canonical() == spec.canonical()
+        except (SpecError, UnicodeDecodeError):
+            same_spec = False
+        if not same_spec and not force:
+            raise BadInput(f"--out {rundir}: holds a run of a different spec; use another --out or pass --force")
+    elif previous_rows and not force:
+        raise BadInput(f"--out {rundir}: holds an index but no spec.toml; use another --out or pass --force")
+    removed = 0
+    if force:
+        removed = _remove_trial_files(rundir, wanted if same_spec else set())
+        for stale in ("metrics.parquet", "report"):  # they describe the previous run
+            target = rundir / stale
+            if target.is_dir():
+                shutil.rmtree(target)
+            else:
+                target.unlink(missing_ok=True)
+        previous_rows = {}
+    if force or not same_spec:
+        write_atomically(spec_path, lambda tmp: tmp.write_text(spec.text, encoding="utf-8"))
+    done = {}
+    for trial_id, row in previous_rows.items():
+        if trial_id in wanted and row.get("status") in ("ok", "diverged") and trial_is_complete(
+                trial_paths(rundir, trial_id)[0]):
             done[trial_id] = row
-    return [t for t in trials if t.trial_id not in done], done
+    return [t for t in trials if t.trial_id not in done], done, removed
 
 
-def _run_one(params: TrialParams, rundir: str, spawn: bool) -> dict:
+def _run_one(params: TrialParams, rundir: str, spawn: str | None) -> dict:
     from .runner import run_trial  # in a worker: already imported by the fork server
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides about Ctrl-C
@@ -100,36 +130,66 @@ def _run_one(params: TrialParams, rundir: str, spawn: bool) -> dict:
 
 
 def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor: str = "local",
-              address: str | None = None, force: bool = False, spawn: bool = False, progress=None) -> BatchSummary:
-    """Run every trial of ``spec`` not yet done in ``rundir``. ``progress(row)`` is called after each."""
+              address: str | None = None, force: bool = False, spawn: str | None = None,
+              on_start=None, progress=None) -> BatchSummary:
+    """Run every trial of ``spec`` not yet done in ``rundir``. ``on_start(summary)`` is called once
+    the directory is checked and before the first trial, ``progress(row)`` after each.
+    ``spawn``: the URL of a live Rerun viewer to stream every trial to as well (None: none)."""
     if executor not in EXECUTORS:
-        raise SpecError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
-    if workers is not None and workers < 1:
-        raise SpecError(f"--workers must be >= 1, got {workers}")
-    rundir = Path(rundir)
-    todo, rows = prepare(rundir, spec, force)
-    summary = BatchSummary(total=len(todo) + len(rows), skipped=len(rows))
-    by_id = {t.trial_id: t for t in todo}
-    started = time.perf_counter()
+        raise BadInput(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise BadInput(f"--workers must be >= 1, got {workers}")
+    if address is not None and executor != "ray":
+        raise BadInput(f"--address {address}: only with --executor ray")
+    if address is not None:
+        _check_ray_address(address)  # before the run directory is touched
+    rundir = check_rundir(rundir)  # absolute: Ray workers run in directories of their own
+    with RunLock(rundir) as lock:
+        todo, rows, removed = prepare(rundir, spec, force)
+        summary = BatchSummary(total=len(todo) + len(rows), skipped=len(rows), removed=removed,
+                               stale_lock=lock.took_over)
+        by_id = {t.trial_id: t for t in todo}
+        started = time.perf_counter()
+        if on_start is not None:
+            on_start(summary)
 
-    def record(result: dict) -> None:
-        rows[result["trial_id"]] = index_row(by_id[result["trial_id"]], result)
-        write_index(rundir, rows)
-        if result["status"] == "ok":
-            summary.ok += 1
-        else:
-            summary.failed += 1
-            summary.failures.append((result["trial_id"], result["error"]))
-        if progress is not None:
-            progress(result)
+        def record(result: dict) -> None:
+            rows[result["trial_id"]] = index_row(by_id[result["trial_id"]], result)
+            write_index(rundir, rows)
+            status = result["status"]
+            setattr(summary, status, getattr(summary, status) + 1)
+            if status != "ok":
+                summary.events.append((result["trial_id"], status, result["reason"]))
+            if progress is not None:
+                progress(result)
 
-    if todo:
-        runner = _run_ray if executor == "ray" else _run_local
-        runner(todo, rundir, workers or os.cpu_count() or 1, address, spawn, record)
-    elif rows:
-        write_index(rundir, rows)
-    summary.wall_s = time.perf_counter() - started
-    return summary
+        try:
+            if todo:
+                runner = _run_ray if executor == "ray" else _run_local
+                runner(todo, rundir, workers or os.cpu_count() or 1, address, spawn, record)
+        finally:
+            _reconcile(rundir, by_id, rows)
+            write_index(rundir, rows)
+        summary.wall_s = time.perf_counter() - started
+        return summary
+
+
+def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict]) -> None:
+    """After the executor stopped (done or interrupted): remove what killed workers left partial,
+    and enter in the index any complete log of this batch that finished unrecorded."""
+    for path in (rundir / "trials").glob(f"*{PARTIAL_SUFFIX}"):
+        if path.name.split(".", 1)[0] in by_id:
+            path.unlink(missing_ok=True)
+    for trial_id, params in by_id.items():
+        if trial_id in rows:
+            continue
+        mcap_path, rrd_path = trial_paths(rundir, trial_id)
+        outcome = log_outcome(mcap_path) if mcap_path.exists() else None
+        if outcome is None or not trial_is_complete(mcap_path):
+            mcap_path.unlink(missing_ok=True)  # killed while renaming: the .rrd may be final alone
+            rrd_path.unlink(missing_ok=True)
+            continue
+        rows[trial_id] = index_row(params, {"trial_id": trial_id, "wall_s": None, **outcome})
 
 
 def _run_local(todo, rundir, workers, address, spawn, record) -> None:
@@ -147,25 +207,49 @@ def _run_local(todo, rundir, workers, address, spawn, record) -> None:
             for future in finished:
                 record(future.result())
     except BaseException:
+        # the processes first: shutdown() forgets them
+        processes = list((getattr(executor, "_processes", None) or {}).values())
+        for process in processes:
+            process.kill()
         executor.shutdown(wait=False, cancel_futures=True)
-        for process in list((getattr(executor, "_processes", None) or {}).values()):
-            process.terminate()
+        for process in processes:
+            process.join(timeout=2.0)
         raise
     executor.shutdown()
+
+
+def _check_ray_address(address: str) -> None:
+    """A TCP connection to the cluster's address, bounded in time: ``ray.init`` itself waits minutes
+    for an address where nothing listens."""
+    target = address.split("://", 1)[-1]
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        raise BadInput(f"--address must be HOST:PORT (or ray://HOST:PORT), got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as error:
+        reason = error.strerror or type(error).__name__
+        raise BadInput(f"--address {address}: no Ray cluster answers there ({reason})") from None
 
 
 def _run_ray(todo, rundir, workers, address, spawn, record) -> None:
     try:
         import ray
     except ImportError:
-        raise SpecError("--executor ray needs Ray: pip install 'forcelab[ray]'") from None
+        raise BadInput("--executor ray needs Ray: pip install 'forcelab[ray]'") from None
     started_here = not ray.is_initialized()
     if started_here:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, log_to_driver=False, include_dashboard=False)
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=False)
+            else:  # a new local instance even if another Ray runs on this machine
+                ray.init(address="local", num_cpus=workers, log_to_driver=False, include_dashboard=False)
+        except Exception as error:
+            first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise BadInput(f"--executor ray{f' --address {address}' if address else ''}: Ray did not start "
+                           f"({first})") from None
     remote = ray.remote(_run_one)
+    refs = []
     try:
         refs = [remote.remote(params, str(rundir), spawn) for params in todo]
         while refs:

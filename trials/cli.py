@@ -1,26 +1,31 @@
 """The ``forcelab`` command line.
 
-    forcelab run [SPEC] --out RUNDIR [--workers N] [--executor local|ray] [--address A] [--force] [--spawn] [--scale N]
+    forcelab run [SPEC] --out RUNDIR [--workers N] [--executor local|ray] [--address A] [--force]
+                 [--spawn [--viewer-port P]] [--scale N]
     forcelab report RUNDIR
-    forcelab tune CONTROLLER --out GAINS.toml [--gains a,b] [--clearance-mm ...] [--misalignment-mm ...] [--maxiter N] ...
+    forcelab tune CONTROLLER --out SPEC.toml [--scratch DIR] [--gains a,b] [--clearance-mm ...] ...
     forcelab trial --out DIR [--controller ID] [--scene peg|plate] [--clearance-mm X] ... (any trial field)
 
-Bad input gives one line on stderr naming the problem and exit status 2; nothing already written
-is lost.
+Exit status: 0 when every trial ran its course or diverged (a physical result), 1 when the software
+failed on some trial (or ``report`` found logs missing), 2 on bad input (one line on stderr naming
+the field and the value; nothing already written is lost), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import sys
 import time
 from pathlib import Path
 
-from .params import TrialParams
+from .errors import BadInput
+from .params import FIELD_HELP, TrialParams
 
-EXIT_BAD_INPUT = 2
+EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+DEFAULT_VIEWER_PORT = 9876
 
 
 class _Parser(argparse.ArgumentParser):
@@ -29,42 +34,14 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_BAD_INPUT)
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="forcelab", description="Force-controlled peg-in-hole and contact-stability trials.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    run = sub.add_parser("run", help="run a spec's whole grid into a run directory (resumable)")
-    run.add_argument("spec", nargs="?", default=None, help="a TOML spec or a preset name (default: paper)")
-    run.add_argument("--out", required=True, type=Path, help="the run directory")
-    run.add_argument("--workers", type=int, default=None, help="parallel trials (default: all cores)")
-    run.add_argument("--executor", default="local", help="local (process pool) or ray")
-    run.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
-    run.add_argument("--force", action="store_true", help="run again even if RUNDIR holds another spec's run")
-    run.add_argument("--spawn", action="store_true", help="also stream each trial to a live Rerun viewer")
-    run.add_argument("--scale", type=int, default=1,
-                     help="make the study N times denser: each grid's seeds x N (Spec.scaled)")
-    tune = sub.add_parser("tune", help="search one controller's gains (trials/tune.py) and write a [gains.<id>] fragment")
-    tune.add_argument("controller", help="the controller id")
-    tune.add_argument("--out", required=True, type=Path, help="the TOML fragment to write")
-    tune.add_argument("--scratch", type=Path, default=None, help="run directory of the evaluations (default: OUT's name + .runs)")
-    tune.add_argument("--gains", default=None, help="comma-separated gain names (default: the controller's tunable set)")
-    tune.add_argument("--clearance-mm", type=float, nargs="+", default=[1.0, 0.5])
-    tune.add_argument("--misalignment-mm", type=float, nargs="+", default=[-4.0, -14.0])
-    tune.add_argument("--speed-mps", type=float, default=0.03)
-    tune.add_argument("--time-limit-s", type=float, default=3.0, help="slower insertions count as failures")
-    tune.add_argument("--popsize", type=int, default=4, help="differential evolution: population = popsize x gains")
-    tune.add_argument("--maxiter", type=int, default=2, help="differential evolution generations")
-    tune.add_argument("--seed", type=int, default=0, help="the optimiser's seed (the trials use seed 0)")
-    tune.add_argument("--workers", type=int, default=None, help="parallel trials per candidate")
-    report = sub.add_parser("report", help="metrics and the report of a run directory")
-    report.add_argument("rundir", type=Path)
-    trial = sub.add_parser("trial", help="one trial from flags, for exploring")
-    trial.add_argument("--out", required=True, type=Path, help="where its logs go (DIR/trials/<id>.mcap)")
-    for f in dataclasses.fields(TrialParams):
-        if f.name in ("gains", "label"):
-            continue
-        kind = {"bool": _boolean, "int": int, "float": float, "str": str}.get(f.type if isinstance(f.type, str) else f.type.__name__, str)
-        trial.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None)
-    return parser
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {value}")
+    return value
 
 
 def _boolean(text: str) -> bool:
@@ -75,6 +52,71 @@ def _boolean(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
+def _gains(text: str) -> dict:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        raise argparse.ArgumentTypeError(f"must be a JSON object of gain names, got {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object of gain names, got {text!r}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="forcelab", description="Force-controlled peg-in-hole and contact-stability trials.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run a spec's whole grid into a run directory (resumable)")
+    run.add_argument("spec", nargs="?", default=None,
+                     help="a TOML spec or a preset name: paper (default), robustness, sensitivity")
+    run.add_argument("--out", required=True, type=Path, help="the run directory (created if missing)")
+    run.add_argument("--workers", type=_positive_int, default=None, help="parallel trials (default: all cores)")
+    run.add_argument("--executor", default="local",
+                     help="local (default): a process pool on this machine; ray: a Ray cluster")
+    run.add_argument("--address", default=None,
+                     help="HOST:PORT of an existing Ray cluster (with --executor ray; default: a new local one)")
+    run.add_argument("--force", action="store_true",
+                     help="run again from scratch, removing the trials of whatever spec RUNDIR held")
+    run.add_argument("--spawn", action="store_true",
+                     help="also stream each trial live to a Rerun viewer (started if none is listening)")
+    run.add_argument("--viewer-port", type=_positive_int, default=DEFAULT_VIEWER_PORT,
+                     help=f"the live viewer's gRPC port, with --spawn (default {DEFAULT_VIEWER_PORT})")
+    run.add_argument("--scale", type=_positive_int, default=1,
+                     help="make a study N times denser: each grid's k seeds become k x N")
+
+    tune = sub.add_parser("tune", help="search one controller's gains and write a spec comparing them with the defaults")
+    tune.add_argument("controller", help="the controller id")
+    tune.add_argument("--out", required=True, type=Path,
+                      help="the spec to write: the tuned gains as [gain_sets.tuned.<id>] and a grid of both gain sets")
+    tune.add_argument("--scratch", type=Path, default=None,
+                      help="keep the evaluation runs in this directory (default: a temporary one, removed at the end)")
+    tune.add_argument("--gains", default=None, help="comma-separated gain names (default: the controller's tunable set)")
+    tune.add_argument("--clearance-mm", type=float, nargs="+", default=[1.0, 0.5], help="clearances of the evaluation trials")
+    tune.add_argument("--misalignment-mm", type=float, nargs="+", default=[-4.0, -14.0],
+                      help="misalignments of the evaluation trials")
+    tune.add_argument("--speed-mps", type=float, default=0.03, help="cruise speed of the evaluation trials")
+    tune.add_argument("--time-limit-s", type=float, default=3.0, help="slower insertions count as failures")
+    tune.add_argument("--popsize", type=_positive_int, default=4, help="differential evolution: population = popsize x gains")
+    tune.add_argument("--maxiter", type=int, default=2, help="differential evolution generations (>= 0)")
+    tune.add_argument("--seed", type=int, default=0, help="the optimiser's seed (the trials use seed 0)")
+    tune.add_argument("--workers", type=_positive_int, default=None, help="parallel trials per candidate")
+
+    report = sub.add_parser("report", help="metrics and the report of a run directory")
+    report.add_argument("rundir", type=Path, help="a run directory written by forcelab run")
+
+    trial = sub.add_parser("trial", help="one trial from flags, for exploring")
+    trial.add_argument("--out", required=True, type=Path, help="where its logs go (DIR/trials/<id>.mcap)")
+    for f in dataclasses.fields(TrialParams):
+        if f.name in ("gains", "label", "gain_set"):  # gain sets live in specs
+            continue
+        kind = {"bool": _boolean, "int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
+        trial.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None,
+                           help=f"{FIELD_HELP[f.name]} (default {f.default!r})")
+    trial.add_argument("--gains", dest="gains", type=_gains, default=None,
+                       help='gain overrides as JSON, e.g. \'{"kd_compliant": [100, 100, 1]}\'')
+    return parser
+
+
 def _run(args) -> int:
     if args.executor == "local" and (args.workers or os.cpu_count() or 1) > 1:
         from . import pool
@@ -82,38 +124,48 @@ def _run(args) -> int:
         pool.start_early()  # its imports overlap ours
     from tqdm import tqdm
 
-    from .batch import EXECUTORS, run_batch
-    from .spec import SpecError, load
+    from .batch import run_batch
+    from .spec import load
 
-    if args.workers is not None and args.workers < 1:
-        raise SpecError(f"--workers must be >= 1, got {args.workers}")
-    if args.executor not in EXECUTORS:
-        raise SpecError(f"--executor must be one of {', '.join(EXECUTORS)}, got {args.executor!r}")
     spec = load(args.spec).scaled(args.scale)
-    trials = spec.validate()
-    bar = tqdm(total=len(trials), unit="trial", desc=f"forcelab {spec.name}", dynamic_ncols=True)
-    counts = {"ok": 0, "failed": 0}
+    spec.validate()
+    live = None
+    if args.spawn:
+        from .viewer import ensure_viewer
+
+        live = ensure_viewer(args.viewer_port)
+    bars = []  # the progress bar, once the run directory is known good
+    counts = {"ok": 0, "diverged": 0, "error": 0}
+
+    def start(summary) -> None:
+        bars.append(tqdm(total=summary.total, initial=summary.skipped, unit="trial", desc=f"forcelab {spec.name}",
+                         dynamic_ncols=True))
 
     def progress(row: dict) -> None:
         counts[row["status"]] += 1
-        bar.set_postfix(done=counts["ok"], failed=counts["failed"], refresh=False)
-        bar.update(1)
+        bars[0].set_postfix(counts, refresh=False)
+        bars[0].update(1)
 
     try:
         summary = run_batch(spec, args.out, workers=args.workers, executor=args.executor, address=args.address,
-                            force=args.force, spawn=args.spawn, progress=progress)
+                            force=args.force, spawn=live, on_start=start, progress=progress)
     finally:
-        bar.close()
-    print(f"forcelab run: {summary.total} trials in {args.out}: {summary.ok} ran ok, {summary.failed} failed, "
-          f"{summary.skipped} already done; {summary.wall_s:.1f} s")
-    for trial_id, error in summary.failures:
-        print(f"  failed {trial_id}: {error}")
-    return 0
+        for bar in bars:
+            bar.close()
+    if summary.stale_lock:
+        print(f"forcelab run: took over a stale lock of a run that is gone ({summary.stale_lock})")
+    if summary.removed:
+        print(f"forcelab run: --force removed the logs of {summary.removed} trials of the previous run")
+    print(f"forcelab run: {summary.total} trials in {args.out}: {summary.ok} ok, {summary.diverged} diverged, "
+          f"{summary.error} error, {summary.skipped} already done; {summary.wall_s:.1f} s")
+    for trial_id, status, reason in summary.events:
+        print(f"  {status} {trial_id}: {reason}")
+    return EXIT_TRIAL_ERRORS if summary.error else EXIT_OK
 
 
 def _trial(args) -> int:
+    from .batch import check_rundir
     from .runner import run_trial
-    from .spec import SpecError
     from .tasks import build
 
     fields = {k: v for k, v in vars(args).items() if k in TrialParams.__dataclass_fields__ and v is not None}
@@ -121,38 +173,51 @@ def _trial(args) -> int:
         params = TrialParams(**fields)
         build(params)
     except ValueError as error:
-        raise SpecError(str(error)) from None
+        raise BadInput(str(error)) from None
+    out = check_rundir(args.out)
     started = time.perf_counter()
-    row = run_trial(params, args.out)
-    print(f"forcelab trial {row['trial_id']}: {row['status']} {row['error']} "
-          f"({row['sim_s']:.2f} s simulated in {time.perf_counter() - started:.2f} s) -> {args.out / 'trials'}")
-    return 0 if row["status"] == "ok" else 1
+    row = run_trial(params, out)
+    reason = f" ({row['reason']})" if row["reason"] else ""
+    print(f"forcelab trial {row['trial_id']}: {row['status']}{reason}; {row['sim_s']:.2f} s simulated in "
+          f"{time.perf_counter() - started:.2f} s -> {out / 'trials'}")
+    return EXIT_TRIAL_ERRORS if row["status"] == "error" else EXIT_OK
 
 
 def _tune(args) -> int:
-    from .spec import SpecError
-    from .tune import Problem, fragment, tune
+    import tempfile
 
-    if args.popsize < 1 or args.maxiter < 0:
-        raise SpecError("--popsize must be >= 1 and --maxiter >= 0")
-    if args.workers is not None and args.workers < 1:
-        raise SpecError(f"--workers must be >= 1, got {args.workers}")
-    if any(c < 0 for c in args.clearance_mm) or args.speed_mps <= 0:
-        raise SpecError("--clearance-mm must be >= 0 and --speed-mps > 0")
+    from .batch import check_rundir
+    from .tune import Problem, check, fragment, tune
+
+    if args.maxiter < 0:
+        raise BadInput(f"--maxiter must be >= 0, got {args.maxiter}")
+    if any(c <= 0 for c in args.clearance_mm):
+        raise BadInput(f"--clearance-mm must be > 0, got {args.clearance_mm}")
+    if args.speed_mps <= 0:
+        raise BadInput(f"--speed-mps must be > 0, got {args.speed_mps}")
+    if args.out.is_dir():
+        raise BadInput(f"--out {args.out}: is a directory; name the spec file to write")
     names = tuple(n.strip() for n in args.gains.split(",") if n.strip()) if args.gains else ()
     problem = Problem(args.controller, names, tuple(args.clearance_mm), tuple(args.misalignment_mm),
                       speed_mps=args.speed_mps, time_limit_s=args.time_limit_s)
-    scratch = args.scratch or args.out.with_name(args.out.name + ".runs")
-    result = tune(problem, scratch, popsize=args.popsize, maxiter=args.maxiter, seed=args.seed,
-                  workers=args.workers, log=print)
+    check(problem)
+    with tempfile.TemporaryDirectory(prefix="forcelab-tune-") as temporary:
+        scratch = check_rundir(args.scratch) if args.scratch else Path(temporary)
+        where = f"kept in {scratch}" if args.scratch else "in a temporary directory, removed at the end"
+        print(f"forcelab tune {args.controller}: evaluation runs {where}")
+        result = tune(problem, scratch, popsize=args.popsize, maxiter=args.maxiter, seed=args.seed,
+                      workers=args.workers, log=print)
     text = fragment(problem, result)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(args.out)
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        from .rundir import write_atomically
+
+        write_atomically(args.out, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    except OSError as error:
+        raise BadInput(f"--out {args.out}: cannot write it ({error.strerror})") from None
     print(f"forcelab tune {args.controller}: objective {result.objective:.4g} (defaults "
           f"{result.default_objective:.4g}) after {result.evaluations} candidates in {result.wall_s:.0f} s -> {args.out}")
-    return 0
+    return EXIT_OK
 
 
 def _report(args) -> int:
@@ -162,17 +227,18 @@ def _report(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .spec import SpecError
-
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as done:  # --help (0) or a malformed command line (2, already said)
+        return int(done.code or 0)
     try:
         return {"run": _run, "trial": _trial, "report": _report, "tune": _tune}[args.command](args)
-    except SpecError as error:
+    except BadInput as error:
         print(f"forcelab {args.command}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"forcelab {args.command}: interrupted; completed trials are kept, run again to resume", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,13 +1,26 @@
-"""Where a run directory keeps a trial's logs, and whether they are complete: what the batch
-needs to know about a trial without importing the simulation.
+"""The run directory: where a trial's logs live, whether they are complete, the index, and the lock
+that gives the directory to one run at a time. What the batch needs without importing the
+simulation.
 
+    RUNDIR/spec.toml                the spec that was run
+    RUNDIR/index.parquet            one row per trial (replaced atomically, read through a handle)
     RUNDIR/trials/<trial_id>.mcap   the log, the source of truth (under this name only when complete)
     RUNDIR/trials/<trial_id>.rrd    its Rerun recording
+    RUNDIR/.lock                    held by the run writing here: its PID and host
 """
 
 from __future__ import annotations
 
+import fcntl
+import os
+import socket
+import tempfile
 from pathlib import Path
+
+from .errors import BadInput
+
+INDEX = "index.parquet"
+LOCK = ".lock"
 
 
 def trial_paths(rundir: Path, trial_id: str) -> tuple[Path, Path]:
@@ -25,3 +38,107 @@ def trial_is_complete(mcap_path: Path) -> bool:
     except Exception:
         return False
     return summary is not None and summary.statistics is not None and summary.statistics.message_count > 0
+
+
+def log_outcome(mcap_path: Path) -> dict | None:
+    """The ``outcome`` metadata record of a complete log (status, reason, stop_t_s, ticks, sim_s),
+    or None if the log has none or cannot be read."""
+    import orjson
+    from mcap.reader import make_reader
+
+    try:
+        with open(mcap_path, "rb") as stream:
+            for record in make_reader(stream).iter_metadata():
+                if record.name == "outcome":
+                    return {key: orjson.loads(text) for key, text in record.metadata.items()}
+    except Exception:
+        return None
+    return None
+
+
+def write_atomically(path: Path, write) -> None:
+    """``write(tmp_path)``, then rename the result over ``path``: a reader sees the old file or
+    the new one, never a half-written one. The temporary file is removed if writing fails."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_index(rundir: Path, rows: dict[str, dict]) -> None:
+    import polars as pl
+
+    write_atomically(Path(rundir) / INDEX, lambda tmp: pl.DataFrame(list(rows.values())).write_parquet(tmp))
+
+
+def read_index(rundir: Path) -> dict[str, dict]:
+    """The index's rows by trial id ({} if there is none). Read through one open handle: reading by
+    path while a run replaces the file can mix the old file's metadata with the new one's pages."""
+    import polars as pl
+
+    path = Path(rundir) / INDEX
+    try:
+        stream = open(path, "rb")
+    except FileNotFoundError:
+        return {}
+    except OSError as error:
+        raise BadInput(f"{path}: cannot read the index ({error.strerror})") from None
+    with stream:
+        try:
+            frame = pl.read_parquet(stream)
+        except Exception as error:
+            raise BadInput(f"{path}: unreadable index ({str(error).splitlines()[0]}); move it away or "
+                           "pass --force") from None
+    return {row["trial_id"]: row for row in frame.to_dicts()}
+
+
+class RunLock:
+    """Exclusive ownership of a run directory, for one process: an ``flock`` on ``RUNDIR/.lock``,
+    which the kernel releases when the holder dies, so a lock left by a dead process is taken over.
+    The file names the holder (``pid host``) for the message a second run gets."""
+
+    def __init__(self, rundir: Path) -> None:
+        self.path = Path(rundir) / LOCK
+        self._fd: int | None = None
+        self.took_over: str | None = None  # the previous holder, when its lock was stale
+
+    def acquire(self) -> "RunLock":
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as error:
+            raise BadInput(f"--out {self.path.parent}: cannot create {self.path.name} ({error.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            pid, _, host = holder.partition(" ")
+            raise BadInput(f"--out {self.path.parent}: in use by another forcelab run (pid {pid} on {host or '?'}); "
+                           "wait for it to finish or use another --out") from None
+        previous = os.pread(fd, 200, 0).decode(errors="replace").strip()
+        if previous:
+            self.took_over = previous
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        try:
+            os.ftruncate(self._fd, 0)  # an empty lock file is not a stale one
+        except OSError:
+            pass
+        os.close(self._fd)  # closing drops the flock
+        self._fd = None
+
+    def __enter__(self) -> "RunLock":
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import itertools
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
 from controllers import CONTROLLERS
 
+from .errors import BadInput
 from .params import FIELD_NAMES, TrialParams
 from .tasks import build
 
@@ -36,7 +37,7 @@ ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
 PRESETS = ("paper", "robustness", "sensitivity")
 
 
-class SpecError(ValueError):
+class SpecError(BadInput):
     """A spec that cannot be run; the message is one line naming the field and the value."""
 
 
@@ -51,8 +52,11 @@ class Spec:
     gain_sets: dict = field(default_factory=dict)  # name -> controller -> gain overrides
 
     def trials(self) -> list[TrialParams]:
-        """The trials in deterministic order: grids in order, axes varied last-fastest."""
-        trials, seen = [], {}
+        """The trials in deterministic order: grids in order, axes varied last-fastest. A trial an
+        earlier grid already names (the same parameters but for the label: a one-at-a-time sweep's
+        nominal point, which every sweep includes) is one experiment, run once under the first
+        grid's label."""
+        trials, seen, experiments = [], {}, set()
         for grid in self.grids:
             axes = list(grid)
             extra = [a for a in axes if a not in ID_AXES]
@@ -65,6 +69,10 @@ class Spec:
                     params = TrialParams(**fields)
                 except ValueError as error:
                     raise SpecError(f"spec: {error}") from None
+                experiment = replace(params, label="")
+                if experiment in experiments:
+                    continue
+                experiments.add(experiment)
                 if params.trial_id in seen:
                     raise SpecError(f"spec: two trials share the id {params.trial_id!r}; vary a field that names it")
                 seen[params.trial_id] = params
@@ -168,12 +176,17 @@ def parse(text: str, source: str = "spec") -> Spec:
     for controller in gains:
         if controller not in CONTROLLERS:
             raise SpecError(f"spec: gains.{controller}: controller must be one of {', '.join(CONTROLLERS)}")
-    grids = data.get("grid", [{}])
+    if "grid" not in data:
+        raise SpecError("spec: no [[grid]] table; name the trials to run in one or more [[grid]] tables, "
+                        "e.g. controller = [\"impedance_inner\"]")
+    grids = data["grid"]
     if isinstance(grids, dict):
         grids = [grids]
-    if not isinstance(grids, list) or not grids:
+    if not isinstance(grids, list) or not grids or not all(isinstance(g, dict) for g in grids):
         raise SpecError("spec: grid must be one or more [[grid]] tables")
     for i, grid in enumerate(grids):
+        if not grid:
+            raise SpecError(f"spec: grid[{i}] is empty; give it at least one axis, e.g. controller = [\"impedance_inner\"]")
         for axis, values in grid.items():
             if axis not in FIELD_NAMES or axis in ("gains", "label"):
                 raise SpecError(f"spec: unknown field grid[{i}].{axis}")
@@ -201,4 +214,11 @@ def load(spec: str | None) -> Spec:
     path = Path(spec)
     if not path.is_file():
         raise SpecError(f"spec: no such file or preset {spec!r} (presets: {', '.join(PRESETS)})")
-    return parse(path.read_text(), str(path))
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SpecError(f"spec {path}: not UTF-8 text (byte {error.object[error.start]:#04x} at offset "
+                        f"{error.start})") from None
+    except OSError as error:
+        raise SpecError(f"spec {path}: cannot read it ({error.strerror})") from None
+    return parse(text, str(path))

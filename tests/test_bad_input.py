@@ -1,0 +1,179 @@
+"""Every boundary that takes input refuses bad input the same way: one line on stderr naming the
+field (or path, or address) and the value, exit status 2, and no file that existed changed, moved
+or appeared, beside a finished run directory that must survive every one of them."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from trials.batch import run_batch
+from trials.cli import main
+from trials.rundir import RunLock
+from trials.spec import parse
+
+SHORT = """
+[defaults]
+scene = "plate"
+approach_mm = 5.0
+press_mm = 2.0
+hold_s = 0.05
+[[grid]]
+controller = ["impedance_inner"]
+tilt_deg = [1.0, 2.0]
+"""
+GRID = '[[grid]]\ncontroller = ["impedance_inner"]\n'
+SPECS = {
+    "non_utf8.toml": b'name = "caf\xe9"\n' + GRID.encode(),
+    "not_toml.toml": b"[defaults\nseed = 1\n",
+    "empty.toml": b"",
+    "bare_grid.toml": b"[[grid]]\n",
+    "defaults_only.toml": b"[defaults]\nseed = 1\n",
+    "typo.toml": b"[defaults]\nclearence_mm = 1.0\n" + GRID.encode(),
+    "negative.toml": b"[defaults]\nclearance_mm = -1.0\n" + GRID.encode(),
+    "wide.toml": b"[defaults]\nclearance_mm = 'wide'\n" + GRID.encode(),
+    "zero_md.toml": b"[gains.impedance]\nmd = [0.0, 0.0, 0.0]\n[[grid]]\ncontroller = ['impedance']\n",
+    "steps.toml": b"[gains.hybrid_pf]\nswitch_steps = 2.7\n[[grid]]\ncontroller = ['hybrid_pf']\n",
+    "pid.toml": b"[[grid]]\ncontroller = ['pid']\n",
+    "gain_set.toml": b"[[grid]]\ncontroller = ['hybrid_pf']\ngain_set = ['tuned']\n",
+    "stop.toml": b"[defaults]\nprotective_stop_n = -5.0\n" + GRID.encode(),
+    "short_path.toml": b"[defaults]\nscene = 'plate'\napproach_mm = 1.0\npress_mm = 1.0\n" + GRID.encode(),
+    "other.toml": SHORT.replace("[1.0, 2.0]", "[3.0]").encode(),
+}
+
+# (case id, command line with {run}, {spec:NAME}, {file}, {tmp} placeholders, expected text)
+CASES = [
+    ("workers-zero", "run {spec:short.toml} --out {run} --workers 0", "--workers: must be an integer >= 1, got 0"),
+    ("workers-text", "run {spec:short.toml} --out {run} --workers two", "must be an integer >= 1, got 'two'"),
+    ("scale-zero", "run {spec:short.toml} --out {run} --scale 0", "--scale: must be an integer >= 1, got 0"),
+    ("executor", "run {spec:short.toml} --out {run} --executor slurm", "--executor must be one of local, ray, got 'slurm'"),
+    ("address-alone", "run {spec:short.toml} --out {run} --address 127.0.0.1:6379", "--address 127.0.0.1:6379: only with --executor ray"),
+    ("address-form", "run {spec:short.toml} --out {run} --executor ray --address nowhere", "--address must be HOST:PORT"),
+    ("address-dead", "run {spec:short.toml} --out {run} --executor ray --address 127.0.0.1:1", "--address 127.0.0.1:1: no Ray cluster answers there"),
+    ("spec-missing", "run {tmp}/missing.toml --out {run}", "no such file or preset"),
+    ("spec-directory", "run {tmp} --out {run}", "no such file or preset"),
+    ("spec-not-utf8", "run {spec:non_utf8.toml} --out {run}", "not UTF-8 text (byte 0xe9"),
+    ("spec-not-toml", "run {spec:not_toml.toml} --out {run}", "not valid TOML"),
+    ("spec-empty", "run {spec:empty.toml} --out {run}", "no [[grid]] table"),
+    ("spec-bare-grid", "run {spec:bare_grid.toml} --out {run}", "grid[0] is empty"),
+    ("spec-no-grid", "run {spec:defaults_only.toml} --out {run}", "no [[grid]] table"),
+    ("spec-unknown-field", "run {spec:typo.toml} --out {run}", "unknown field defaults.clearence_mm"),
+    ("spec-negative", "run {spec:negative.toml} --out {run}", "clearance_mm must be > 0, got -1.0"),
+    ("spec-type", "run {spec:wide.toml} --out {run}", "clearance_mm must be a float, got 'wide'"),
+    ("spec-zero-divisor", "run {spec:zero_md.toml} --out {run}", "gains.md must be > 0 (the law divides by it), got (0.0, 0.0, 0.0)"),
+    ("spec-fraction", "run {spec:steps.toml} --out {run}", "gains.switch_steps must be an integer, got 2.7"),
+    ("spec-controller", "run {spec:pid.toml} --out {run}", "controller must be one of"),
+    ("spec-gain-set", "run {spec:gain_set.toml} --out {run}", "gain_set 'tuned' is not defined"),
+    ("spec-stop", "run {spec:stop.toml} --out {run}", "protective_stop_n must be >= 0, got -5.0"),
+    ("spec-path", "run {spec:short_path.toml} --out {run}", "speed_mps 0.01 cannot be reached on a 2 mm path"),
+    ("out-file", "run {spec:short.toml} --out {file}", "exists and is not a directory"),
+    ("out-under-file", "run {spec:short.toml} --out {file}/sub", "cannot create it"),
+    ("out-other-spec", "run {spec:other.toml} --out {run}", "holds a run of a different spec"),
+    ("out-locked", "run {spec:short.toml} --out {run} --workers 1", "in use by another forcelab run (pid"),
+    ("spawn-no-viewer", "run {spec:short.toml} --out {run} --spawn --viewer-port 9", "--spawn: no Rerun viewer is listening on port 9"),
+    ("trial-controller", "trial --out {tmp}/t --controller nope", "controller must be one of"),
+    ("trial-negative", "trial --out {tmp}/t --clearance-mm -1", "clearance_mm must be > 0, got -1.0"),
+    ("trial-out-file", "trial --out {file} --scene plate", "exists and is not a directory"),
+    ("trial-gain-set", "trial --out {tmp}/t --gain-set tuned", "unrecognized arguments: --gain-set"),
+    ("trial-zero-md", "trial --out {tmp}/t --controller impedance --gains {zero_md}", "gains.md must be > 0"),
+    ("trial-gains-json", "trial --out {tmp}/t --gains nope", "--gains: must be a JSON object of gain names"),
+    ("trial-boolean", "trial --out {tmp}/t --friction maybe", "expected true or false, got 'maybe'"),
+    ("report-missing", "report {tmp}/nowhere", "no such run directory"),
+    ("report-file", "report {file}", "not a directory"),
+    ("tune-controller", "tune pid --out {tmp}/g.toml", "controller must be one of"),
+    ("tune-gain", "tune hybrid_pf --out {tmp}/g.toml --gains kpff", "kpff is not a gain of hybrid_pf"),
+    ("tune-clearance", "tune hybrid_pf --out {tmp}/g.toml --clearance-mm -1", "--clearance-mm must be > 0"),
+]
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory) -> dict[str, Path]:
+    """A finished run directory, the spec files above and an ordinary file."""
+    tmp = tmp_path_factory.mktemp("bad-input")
+    (tmp / "short.toml").write_text(SHORT)
+    for name, data in SPECS.items():
+        (tmp / name).write_bytes(data)
+    (tmp / "notes.txt").write_text("not a run directory\n")
+    run = tmp / "run"
+    summary = run_batch(parse(SHORT), run, workers=1)
+    assert summary.ok == 2
+    return {"tmp": tmp, "run": run, "file": tmp / "notes.txt"}
+
+
+def snapshot(root: Path) -> dict[str, tuple]:
+    """Every file's mtime and content; the run's lock file by content only (a refused run holds
+    the lock while it checks the directory, and leaves it as it found it: empty)."""
+    return {str(p.relative_to(root)): (None if p.name == ".lock" else p.stat().st_mtime_ns,
+                                       hashlib.sha1(p.read_bytes()).hexdigest())
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def command(template: str, ws: dict[str, Path]) -> list[str]:
+    out = []
+    for word in template.split():
+        if word.startswith("{spec:"):
+            word = str(ws["tmp"] / word[len("{spec:"):-1])
+        word = word.format(run=ws["run"], file=ws["file"], tmp=ws["tmp"], zero_md='{"md":[0,0,0]}')
+        out.append(word)
+    return out
+
+
+@pytest.mark.parametrize("case, template, message", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_line_exit_2_and_changes_nothing(case, template, message, workspace, capsys, monkeypatch):
+    if case == "address-dead":
+        pytest.importorskip("ray", reason="the Ray executor is optional")
+    if case == "spawn-no-viewer":  # the viewer this starts cannot open a window
+        for name in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+            monkeypatch.delenv(name, raising=False)
+    before = snapshot(workspace["tmp"])
+    lock = RunLock(workspace["run"]).acquire() if case == "out-locked" else None
+    try:
+        status = main(command(template, workspace))
+    finally:
+        if lock is not None:
+            lock.release()
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert message in err, err
+    if lock is not None:
+        assert str(os.getpid()) in err  # the holder is named
+    assert snapshot(workspace["tmp"]) == before
+
+
+def _read_only(command_line: list[str], directory: Path) -> list[str]:
+    """The command run with ``directory`` read-only: chmod for a user, a private read-only bind
+    mount for root (whom permission bits do not stop)."""
+    if os.geteuid() != 0:
+        return command_line
+    if shutil.which("unshare") is None:
+        pytest.skip("root without unshare: cannot make a directory read-only")
+    quoted = " ".join(f"'{w}'" for w in command_line)
+    return ["unshare", "-m", "sh", "-c",
+            f"mount --bind '{directory}' '{directory}' && mount -o remount,bind,ro '{directory}' && exec {quoted}"]
+
+
+def test_a_read_only_run_directory_is_one_line_exit_2(workspace):
+    """Even with every trial done: the run cannot write its index or take its lock there."""
+    run = workspace["run"]
+    before = snapshot(run)
+    cli = [sys.executable, "-m", "trials.cli", "run", str(workspace["tmp"] / "short.toml"), "--out", str(run),
+           "--workers", "1"]
+    mode = run.stat().st_mode
+    if os.geteuid() != 0:
+        run.chmod(0o555)
+    try:
+        result = subprocess.run(_read_only(cli, run), capture_output=True, text=True, timeout=120)
+    finally:
+        run.chmod(mode)
+    if "mount" in result.stderr and "permission denied" in result.stderr.lower():
+        pytest.skip(f"cannot mount here: {result.stderr.strip()}")
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "not writable" in result.stderr, result.stderr
+    assert snapshot(run) == before
