@@ -7,7 +7,7 @@
 - ``sim_s_per_s_per_core`` (robustness) and ``paper_sim_s_per_s_per_core``: simulated seconds per
   wall second per core (the study runs 30 mm/s trials, ~3.4 s simulated, the paper 10 mm/s ones,
   ~7 s, so trials per second differ by design; simulated time per second is the like-for-like
-  throughput), and ``throughput_ratio`` = robustness / paper of the latter (issue 6: within 10 %).
+  throughput), and ``throughput_ratio`` = robustness / paper of the latter (target: within 10 %).
 Run: ``python benchmarks/study.py [--scale N]``.
 """
 
@@ -19,9 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import polars as pl
-
 from trials.batch import run_batch
+from trials.rundir import read_index
 from trials.spec import load
 
 
@@ -29,7 +28,7 @@ def measure(spec, rundir: Path, workers: int) -> tuple[int, float, float]:
     started = time.perf_counter()
     summary = run_batch(spec, rundir, workers=workers)
     wall = time.perf_counter() - started
-    sim = float(pl.read_parquet(rundir / "index.parquet")["sim_s"].sum())
+    sim = sum(row["sim_s"] for row in read_index(rundir).values())
     return summary.total, wall, sim
 
 

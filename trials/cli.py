@@ -165,6 +165,7 @@ def _run(args) -> int:
 
 def _trial(args) -> int:
     from .batch import check_rundir
+    from .rundir import RunLock
     from .runner import run_trial
     from .tasks import build
 
@@ -176,7 +177,8 @@ def _trial(args) -> int:
         raise BadInput(str(error)) from None
     out = check_rundir(args.out)
     started = time.perf_counter()
-    row = run_trial(params, out)
+    with RunLock(out):  # DIR may be a run directory another run is writing
+        row = run_trial(params, out)
     reason = f" ({row['reason']})" if row["reason"] else ""
     print(f"forcelab trial {row['trial_id']}: {row['status']}{reason}; {row['sim_s']:.2f} s simulated in "
           f"{time.perf_counter() - started:.2f} s -> {out / 'trials'}")

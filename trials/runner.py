@@ -36,6 +36,7 @@ RUNAWAY_RAD_S = 50.0  # far beyond any commanded motion: a blown-up simulation o
 ARM_EVERY_TICKS = 10  # the arm's drawing at 100 Hz is enough for the viewers
 BRAKED_LOG_S = 0.2  # after a protective stop: long enough to see the arm brake to rest
 OUTCOMES = ("ok", "diverged", "error")
+ZERO_TORQUE = (0.0, 0.0, 0.0)  # what the drives apply once a protective stop has cut them
 
 
 class TrialDiverged(Exception):
@@ -119,9 +120,21 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         tcp_y, tcp_z, _ = observation.ee.tolist()
         if math.hypot(tcp_y - base_y, tcp_z - base_z) > reach_limit:
             raise TrialDiverged(f"the tool left the workspace at t = {t:.3f} s", t)
+        if stop_limit > 0 and tripped is None:
+            fy, fz, _ = observation.wrench_sensor.tolist()
+            force = math.hypot(fy, fz)
+            if force <= stop_limit:
+                over_since = None
+            elif over_since is None:
+                over_since = t
+            if over_since is not None and t - over_since >= params.protective_stop_s - dt / 2:
+                plant.engage_brakes()  # this tick's command is never applied
+                tripped = (f"protective stop: wrist force {force:.1f} N above {stop_limit:g} N for "
+                           f"{params.protective_stop_s * 1000:g} ms at t = {t:.3f} s", t)
         if recorder is not None:
             recorder.append(Tick(
-                t=t, q=observation.q, qd=qd, tau=command.tau, tau_friction=observation.tau_friction,
+                t=t, q=observation.q, qd=qd, tau=command.tau if tripped is None else ZERO_TORQUE,
+                tau_friction=observation.tau_friction,
                 ee=observation.ee, ee_desired=ref.x, ee_reference=command.x_reference,
                 wrench=observation.wrench_sensor, contact=observation.contact_wrench,
                 in_contact=observation.n_contacts > 0, max_penetration=observation.max_penetration_m,
@@ -141,17 +154,6 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         elif t - fault_since >= params.fault_limit_s - dt / 2:
             raise TrialDiverged(f"controller fault {command.fault} held for {params.fault_limit_s * 1000:g} ms "
                                 f"from t = {fault_since:.3f} s", fault_since)
-        if stop_limit > 0:
-            fy, fz, _ = observation.wrench_sensor.tolist()
-            force = math.hypot(fy, fz)
-            if force <= stop_limit:
-                over_since = None
-            elif over_since is None:
-                over_since = t
-            if over_since is not None and t - over_since >= params.protective_stop_s - dt / 2:
-                plant.engage_brakes()
-                tripped = (f"protective stop: wrist force {force:.1f} N above {stop_limit:g} N for "
-                           f"{params.protective_stop_s * 1000:g} ms at t = {t:.3f} s", t)
 
     try:
         run_loop(plant, controller, setup.reference, n_ticks, on_tick)
