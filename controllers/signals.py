@@ -96,7 +96,7 @@ def contact_wrench_from_sensor(model: ArmModel, x, wrench_sensor, tcp_accel=None
     contact_y, contact_z = fy + m * ay, fz + weight + m * az
     # about the flange: m_s = M_contact@flange + (com - flange) x (m g - m a_c) - I_t alpha
     com = model.tool_com_m
-    m_contact_flange = m_s + com * c * weight - com * m * (c * az - s * ay) + model.tool_inertia_kgm2 * alpha
+    m_contact_flange = m_s + com * c * weight + com * m * (c * az - s * ay) + model.tool_inertia_kgm2 * alpha
     # M_contact@tcp = M_contact@flange - (tcp - flange) x F_contact
     m_contact_tcp = m_contact_flange - lever * (c * contact_z - s * contact_y)
     return [-contact_y, -contact_z, -m_contact_tcp]

@@ -12,8 +12,9 @@ from closed_loop import (
     FRICTIONLESS, OUT_OF_REACH, WITH_FRICTION, build, model_of, plate_against_wall, record, segment,
 )
 from controllers.gains import ImplicitGains, ImpedanceGains
-from controllers.model import dynamics, ik
-from sim2d import Mount, SensorParams
+from controllers.model import dynamics, forward_dynamics, ik
+from sim2d import Mount, Plant, SensorParams
+from sim2d.plant import PhysicsParams
 
 FREE_PATH = ((0.45, 0.30, 0.0), (0.60, 0.40, 0.1), 1.5)  # 0.18 m and 0.1 rad in 1.5 s
 SPRING_WALL = Mount(stiffness_n_per_m=2e4)
@@ -208,6 +209,44 @@ def test_contact_wrench_from_sensor_matches_the_plant_truth():
     f_e = C.contact_wrench_from_sensor(model, observation.ee, observation.wrench_sensor)
     np.testing.assert_allclose(f_e, -observation.contact_wrench, atol=0.05)
     assert f_e[0] == pytest.approx(15.0, rel=0.01)
+
+
+def test_contact_wrench_from_sensor_removes_the_tool_s_inertia():
+    """Free space, one 0.1 ms substep from rest under large torques: the sensor feels the tool's
+    weight and inertia only, so F_e with the TCP's acceleration (from the analytic model) is zero on
+    every axis, while the reading taken as at rest would report several N of contact."""
+    model, rng = model_of(FRICTIONLESS), np.random.default_rng(3)
+    for _ in range(5):
+        q = ik(model, np.array([0.5, 0.3, rng.uniform(-0.5, 0.5)]))
+        tau = dynamics(model, q, np.zeros(3)).G + rng.uniform(-1, 1, 3) * np.array([60.0, 30.0, 8.0])
+        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=1e-4, substeps=1),
+                      sensor=SensorParams(noise_std=(0.0, 0.0, 0.0), lowpass_hz=None))
+        observation = plant.step(tau)
+        a_tcp = dynamics(model, q, np.zeros(3)).J @ forward_dynamics(model, q, np.zeros(3), tau)
+        f_e = C.contact_wrench_from_sensor(model, observation.ee, observation.wrench_sensor, a_tcp.tolist())
+        np.testing.assert_allclose(f_e, 0.0, atol=1e-6)
+        at_rest = C.contact_wrench_from_sensor(model, observation.ee, observation.wrench_sensor)
+        assert np.linalg.norm(at_rest[:2]) > 0.3
+
+
+def test_the_inner_loop_follows_an_accelerating_reference():
+    """eq. 12 with X_r'' fed forward: a push on the tool ramping to 20 N along the compliant Z in
+    0.2 s drives X_r 33 mm (eq. 11: F / Kd), and the TCP follows it within 20 um, where dropping the
+    feed-forward (the printed eq. 12) lags 32 um. Frictionless, noiseless, a 1 kHz force filter, so
+    that nothing but the inner loop's own dynamics separates X from X_r."""
+    x0 = np.array([0.5, 0.3, 0.0])
+    plant, ctl = build("impedance_inner", FRICTIONLESS, OUT_OF_REACH, x0, C.PEG_TASK, {"force_cutoff_hz": 1000.0},
+                       sensor=SensorParams(noise_std=(0.0, 0.0, 0.0), lowpass_hz=None))
+    state, observation, lag, moved = ctl.initial_state(), plant.initial_state(), 0.0, 0.0
+    for _ in range(1200):
+        push = np.array([0.0, 20.0 * min(1.0, observation.t / 0.2), 0.0])
+        sensed = C.Sensed(observation.t, observation.q, observation.qd, observation.wrench_sensor)
+        command, state = ctl.step(state, sensed, C.Reference.still(x0))
+        lag = max(lag, abs(observation.ee[1] - command.x_reference[1]))
+        moved = max(moved, command.x_reference[1] - x0[1])
+        observation = plant.step(command.tau, external_wrench=push)
+    assert moved == pytest.approx(20.0 / ImpedanceGains().kd_compliant[1], rel=0.03)
+    assert lag < 20e-6, f"|z - z_r| reached {lag * 1e6:.1f} um"
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.6, -0.9])
