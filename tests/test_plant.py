@@ -225,3 +225,46 @@ def test_a_joint_driven_into_its_limit_stops_there_and_leaves_it_freely():
 def test_impossible_descriptions_are_refused_naming_the_field(build, field):
     with pytest.raises(ValueError, match=field):
         build()
+
+
+def test_the_wrist_feels_the_tool_accelerate(seed=3):
+    """Free space, one 0.1 ms substep from rest under large torques: the wrench the tool exerts on
+    the flange is its weight plus its inertia, -(m a_c - m g) and -(I alpha + r_c x (m a_c - m g)),
+    with a_c from the analytic model's joint accelerations (an oracle independent of the plant's
+    own momentum balance). The inertial part is of the order of the weight here."""
+    model, rng = model_of(FRICTIONLESS), np.random.default_rng(seed)
+    tool, g = FRICTIONLESS.tool, FRICTIONLESS.gravity_mps2
+    for _ in range(5):
+        q = ik(model, np.array([0.5, 0.3, rng.uniform(-0.5, 0.5)]))
+        tau = gravity(model, q) + rng.uniform(-1, 1, 3) * np.array([60.0, 30.0, 8.0])
+        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=1e-4, substeps=1), sensor=NOISELESS)
+        state = plant.step(tau)
+        a_tcp = dynamics(model, q, np.zeros(3)).J @ forward_dynamics(model, q, np.zeros(3), tau)
+        theta, alpha = q.sum(), a_tcp[2]
+        axis = np.array([math.cos(theta), math.sin(theta)])
+        tcp_to_com = -(tool.length_m - tool.com_m) * axis
+        a_com = a_tcp[:2] + alpha * np.array([-tcp_to_com[1], tcp_to_com[0]])
+        on_tool = tool.mass_kg * a_com - tool.mass_kg * np.array([0.0, -g])  # flange -> tool
+        lever = tool.com_m * axis  # flange -> centre of mass
+        moment = tool.inertia_kgm2 * alpha + lever[0] * on_tool[1] - lever[1] * on_tool[0]
+        expected = -np.array([*on_tool, moment])
+        assert tool.mass_kg * np.linalg.norm(a_com) > 2.0  # the inertia is not negligible
+        np.testing.assert_allclose(state.wrist_wrench_world, expected, rtol=1e-3, atol=1e-3)
+
+
+def test_a_line_contact_carries_the_moment_that_presses_it():
+    """The peg lying along the bore's lower wall, pressed down by 20 N and turned by 0.3 N m at
+    the TCP (tau = G + J^T w, frictionless): it rests on two contact points, and the wall's
+    wrench on the tool is exactly -w. Applying each point's own impulse gives the moment; applying
+    their sum at the midpoint of the two points would give 5 % less."""
+    model = model_of(FRICTIONLESS)
+    scene = PegScene(clearance_mm=1.0)
+    x = np.array([scene.entry_y_m + 0.03, scene.axis_z_m - 0.0003, 0.0])
+    plant = Plant(FRICTIONLESS, scene, ik(model, x), sensor=NOISELESS)
+    push = np.array([0.0, -20.0, 0.3])
+    for _ in range(1500):
+        q, qd = plant.joint_state()
+        d = dynamics(model, q, qd)
+        state = plant.step(d.G + d.J.T @ push - 2.0 * qd)
+    assert state.n_contacts == 2 and np.abs(state.qd).max() < 1e-6
+    np.testing.assert_allclose(state.contact_wrench, -push, atol=2e-3)
