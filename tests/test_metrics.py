@@ -293,12 +293,13 @@ def test_metrics_parquet_has_every_design_column_with_its_dtype(rundir, metrics)
     saved = pl.read_parquet(rundir / "metrics.parquet")
     assert tuple(saved.columns[: len(DESIGN_COLUMNS)]) == DESIGN_COLUMNS
     assert saved.height == 7 and saved.equals(metrics)
-    expected = {"trial_id": pl.String, "status": pl.String, "success": pl.Boolean,
-                "seed": pl.Int64, "contact_losses": pl.Int64, "clearance_mm": pl.Float64}
+    # the contract's dtypes, written out here rather than read from the code under test
+    strings = {"trial_id", "controller", "scene", "status"}
+    integers = {"seed", "contact_losses"}
     for name in DESIGN_COLUMNS:
-        assert saved.schema[name] == expected.get(name, SCHEMA[name]), name
-        if name.endswith(("_s", "_n", "_m", "_deg", "_mm")):
-            assert saved.schema[name] == pl.Float64, name
+        want = (pl.String if name in strings else pl.Int64 if name in integers
+                else pl.Boolean if name == "success" else pl.Float64)
+        assert saved.schema[name] == want, name
     assert all(METRICS[name].definition and METRICS[name].function.__doc__ for name in METRICS)
 
 
@@ -445,10 +446,15 @@ def test_end_to_end_on_a_small_real_grid(tmp_path):
     saved = pl.read_parquet(run / "metrics.parquet")
     assert saved.height == 4 and tuple(saved.columns[: len(DESIGN_COLUMNS)]) == DESIGN_COLUMNS
     assert {name: saved.schema[name] for name in DESIGN_COLUMNS} == {
-        name: SCHEMA[name] for name in DESIGN_COLUMNS}
+        name: SCHEMA[name] for name in DESIGN_COLUMNS}  # what was written is what is declared
     assert set(saved["log"]) == {"complete"} and saved["contact_onset_s"].null_count() == 0
-    claims = C.claims_table(saved)
-    assert claims.height == len(C.CLAIMS)
+    verdicts = dict(C.claims_table(saved).select("key", "verdict").iter_rows())
+    # what two peg laws can test is tested, from the data; what they cannot is said so
+    assert verdicts["reference_shift_1p4cm"] in (C.REPRODUCED, C.PARTLY, C.NOT_REPRODUCED)
+    assert verdicts["free_space_tracking"] == C.REPRODUCED
+    for needs_other_laws in ("implicit_vs_impedance", "abrupt_switch_transient", "plate_aligns",
+                             "force_control_lowers_forces", "friction_degrades_impedance"):
+        assert verdicts[needs_other_laws] == C.NOT_TESTED, needs_other_laws
     page = (run / "report" / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
     assert refs and all((run / "report" / ref).is_file() for ref in refs)

@@ -6,8 +6,10 @@ import tomllib
 
 import pytest
 
+from analysis.metrics import compute_metrics
+from trials.batch import run_batch
 from trials.spec import SpecError, parse
-from trials.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, tune
+from trials.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, spec_text, tune
 
 TINY = Problem("impedance_inner", ("kd_compliant",), clearances_mm=(1.0,), misalignments_mm=(-4.0,),
                speed_mps=0.03, time_limit_s=3.0)
@@ -34,9 +36,15 @@ def test_gains_scale_whole_triples():
 
 def test_tune_tiny_problem(tmp_path):
     first = tune(TINY, tmp_path / "a", popsize=1, maxiter=1, seed=3)
-    assert first.objective <= first.default_objective
     assert first.default_objective < PENALTY_N  # the defaults insert this peg
     assert first.evaluations >= 2
+    # the numbers it reports are the objective of its gains, run afresh and measured from the logs
+    assert first.history[0] == ([0.0], first.default_objective)  # the defaults were evaluated first
+    for gains, reported in ((first.gains, first.objective), ({}, first.default_objective)):
+        rundir = tmp_path / f"check-{len(gains)}"
+        run_batch(parse(spec_text(TINY, gains), "check"), rundir, workers=1)
+        assert objective(compute_metrics(rundir, workers=1).to_dicts(), TINY.time_limit_s) == reported
+    assert first.objective == min(value for _, value in first.history)
     second = tune(TINY, tmp_path / "b", popsize=1, maxiter=1, seed=3)
     assert second.gains == first.gains and second.objective == first.objective
     assert second.history == first.history
