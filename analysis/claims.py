@@ -38,6 +38,10 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
+from contract.vocabulary import JR3_RANGE
+
+from .selection import nominal
+
 REPRODUCED, PARTLY, NOT_REPRODUCED, NOT_TESTED = "reproduced", "partly", "not reproduced", "not tested"
 LARGER = 1.1
 EXCESSIVE = 1.5
@@ -45,7 +49,7 @@ SIMILAR = (0.8, 1.25)
 ABOUT_REPRODUCED, ABOUT_PARTLY = 0.10, 0.25
 FREE_SPACE_RMSE_M = 1.0e-3
 ALIGNED_DEG = 0.2
-SENSOR_FY_N = 100.0
+SENSOR_FY_N = JR3_RANGE[0]
 
 FORCE_LAWS = ("implicit", "impedance", "impedance_inner", "hybrid_pf", "hybrid_impedance")
 PAPER_IMPEDANCE = "impedance_inner"  # the paper's experiments: the new reference X_r (eqs. 11-12)
@@ -98,12 +102,6 @@ def _order(key: tuple) -> tuple:
     except ValueError:
         value = math.inf
     return (scene, value, *(str(k) for k in key[1:]))
-
-
-def nominal(metrics: pl.DataFrame) -> pl.DataFrame:
-    """The trials at the paper's nominal parameters (no label)."""
-    label = pl.col("label").fill_null("")
-    return metrics.filter(label == "")
 
 
 def per_condition(frame: pl.DataFrame, controller: str, metric: str,

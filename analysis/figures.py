@@ -22,25 +22,20 @@ import polars as pl
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .logs import TrialLog
+from contract.vocabulary import CONTROLLER_IDS, JR3_RANGE
 
-CONTROLLER_ORDER = ("joint_pd", "implicit", "impedance", "impedance_inner", "hybrid_pf",
-                    "hybrid_pf_abrupt", "hybrid_impedance")
+from .logs import TrialLog
+from .selection import nominal, ordered
+
 _PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
             "#7f7f7f", "#bcbd22", "#17becf")
 DPI = 90
-SENSOR_FY_N = 100.0
-
-
-def ordered(controllers: list[str]) -> list[str]:
-    """Controllers in DESIGN.md's order, unknown ones after, alphabetically."""
-    known = [c for c in CONTROLLER_ORDER if c in controllers]
-    return known + sorted(set(controllers) - set(CONTROLLER_ORDER))
+SENSOR_FY_N = JR3_RANGE[0]
 
 
 def color(controller: str) -> str:
-    if controller in CONTROLLER_ORDER:
-        return _PALETTE[CONTROLLER_ORDER.index(controller)]
+    if controller in CONTROLLER_IDS:
+        return _PALETTE[CONTROLLER_IDS.index(controller)]
     return _PALETTE[7 + sum(map(ord, controller)) % 3]
 
 
@@ -172,11 +167,6 @@ def plate_time_series(rows: list[dict[str, Any]], logs: dict[str, TrialLog | str
     columns = [("tilt theta (deg)", tilt), ("y (mm)", y), ("contact force F_e (N)", force)]
     return _time_series(rows, logs, path, f"Contact stability, {condition}: plate tilt and "
                         "position against X_d and X_r, and push force", columns)
-
-
-def nominal(frame: pl.DataFrame) -> pl.DataFrame:
-    """Trials at the nominal parameters (no label): what the cross-trial figures show."""
-    return frame.filter(pl.col("label").fill_null("") == "")
 
 
 def _scatter_lines(ax, frame: pl.DataFrame, x: str, y: str) -> None:

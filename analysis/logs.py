@@ -26,7 +26,7 @@ A file whose writer died (no footer), or that is cut or damaged, is read sequent
 the damage: the messages of the chunks before it are kept, ``complete`` is False and
 ``problems`` says where reading stopped. A missing, empty or non-MCAP file raises ``LogError``.
 
-Imports mcap, orjson, polars and numpy only: no simulator, controller or trial code.
+Imports mcap, orjson, polars, numpy and the contract only: no simulator, controller or trial code.
 """
 
 from __future__ import annotations
@@ -46,21 +46,14 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
+from contract.topics import TOPIC_FIELDS
+
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_RECORD = "trial"
 OUTCOME_RECORD = "outcome"  # written when the trial ends: status, reason, stop_t_s, ticks
 
-#: DESIGN.md's topics and their fields (the contract; a list field expands to name0..).
-DESIGN_TOPICS: dict[str, tuple[str, ...]] = {
-    "/joint_state": ("q", "qd", "tau", "tau_friction"),
-    "/ee": ("y", "z", "theta"),
-    "/ee_desired": ("y", "z", "theta"),
-    "/ee_reference": ("y", "z", "theta"),
-    "/wrench": ("fy", "fz", "mx"),
-    "/contact": ("fy", "fz", "mx", "in_contact", "max_penetration"),
-    "/selection": ("s",),
-    "/controller_status": ("fault", "saturated", "sensor_clipped"),
-}
+#: The per-tick topics and their fields (the contract; a list field expands to name0..).
+DESIGN_TOPICS: dict[str, tuple[str, ...]] = TOPIC_FIELDS
 
 
 class LogError(Exception):

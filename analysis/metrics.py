@@ -44,6 +44,8 @@ import numpy as np
 import orjson
 import polars as pl
 
+from contract.files import MCAP_SUFFIX, read_parquet, write_atomically
+
 from .logs import LogError, read_trial
 
 # --- parameters of the definitions (stated in the docstrings that use them) ---------------------
@@ -63,7 +65,7 @@ PARALLEL_MIN_LOGS = 8
 #: The topics any metric reads (the others are not decoded).
 TOPICS = ("/ee", "/ee_desired", "/ee_reference", "/contact", "/selection")
 AXES = ("y", "z", "theta")
-MCAP_SUFFIX, PARTIAL_SUFFIX = ".mcap", ".mcap.partial"
+PARTIAL_SUFFIX = MCAP_SUFFIX + ".partial"
 
 
 class Null(Exception):
@@ -750,13 +752,6 @@ def _cache_key(log_path: str | None, index_row: dict | None, code: str) -> str:
     return hashlib.sha1(f"{code}|{stat}|{entry}".encode()).hexdigest()[:16]
 
 
-def read_parquet(path: Path) -> pl.DataFrame:
-    """A parquet file read through one open handle: read by path, polars may open it twice, and a
-    run replacing it in between mixes two versions ("page header reported the wrong page size")."""
-    with open(path, "rb") as stream:
-        return pl.read_parquet(stream)
-
-
 def _previous(path: Path) -> dict[str, dict[str, Any]]:
     try:
         frame = read_parquet(path)
@@ -821,12 +816,7 @@ def compute_metrics(rundir: str | Path, *, workers: int | None = None,
     for key, row in zip(keys, rows):
         row["cache_key"] = key  # type: ignore[index]
     frame = frame_of(rows)  # type: ignore[arg-type]
-    tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
-    try:
-        frame.write_parquet(tmp)
-        os.replace(tmp, out_path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomically(out_path, frame.write_parquet)
     return frame
 
 

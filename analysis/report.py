@@ -30,11 +30,13 @@ import numpy as np
 import orjson
 import polars as pl
 
+from contract.files import read_parquet, write_atomically
+
 from . import figures, studies, study_figures
 from .claims import VERDICT_RULES, claims_table
 from .logs import LogError, TrialLog, read_trial
-from .metrics import (DESIGN_COLUMNS, METRICS, TOPICS, RunDirError, _code_hash, compute_metrics,
-                      read_parquet, scan_rundir)
+from .selection import nominal, ordered
+from .metrics import DESIGN_COLUMNS, METRICS, TOPICS, RunDirError, _code_hash, compute_metrics, scan_rundir
 
 REPRESENTATIVE_CLEARANCE_MM = 0.5
 REPRESENTATIVE_TILT_DEG = 3.0
@@ -200,22 +202,18 @@ def _num(name: str, value: Any) -> Cell:
 
 # --- choosing what to show -------------------------------------------------------------------------
 
-def _nominal(metrics: pl.DataFrame) -> pl.DataFrame:
-    return metrics.filter(pl.col("label").fill_null("") == "")
-
-
 def representative(metrics: pl.DataFrame, scene: str) -> tuple[str, list[dict[str, Any]]]:
     """(condition text, one row per controller) at the condition nearest the paper's example."""
     column, target, unit = (("clearance_mm", REPRESENTATIVE_CLEARANCE_MM, "mm") if scene == "peg"
                             else ("tilt_deg", REPRESENTATIVE_TILT_DEG, "deg"))
-    frame = _nominal(metrics).filter(pl.col("scene") == scene, pl.col(column).is_not_null())
+    frame = nominal(metrics).filter(pl.col("scene") == scene, pl.col(column).is_not_null())
     if frame.height == 0:
         return "", []
     values = sorted(set(frame[column].to_list()))
     chosen = min(values, key=lambda v: (abs(v - target), v))
     frame = frame.filter(pl.col(column) == chosen).sort("seed")
     rows = []
-    for c in figures.ordered(frame["controller"].unique().to_list()):
+    for c in ordered(frame["controller"].unique().to_list()):
         rows.append(frame.filter(pl.col("controller") == c).row(0, named=True))
     label = "clearance" if scene == "peg" else "initial tilt"
     return f"{label} {chosen:g} {unit}", rows
@@ -251,7 +249,7 @@ def metric_tables(metrics: pl.DataFrame, scene: str) -> list[Block]:
     keys = []
     for row in frame.select("controller", "label").unique().iter_rows(named=True):
         keys.append((row["controller"], row["label"] or ""))
-    order = figures.ordered(sorted({k[0] for k in keys}))
+    order = ordered(sorted({k[0] for k in keys}))
     keys.sort(key=lambda k: (order.index(k[0]), k[1]))
     blocks = []
     for name in PEG_TABLES if scene == "peg" else PLATE_TABLES:
@@ -394,7 +392,7 @@ def definitions_block() -> Block:
 
 def trials_table(metrics: pl.DataFrame) -> Block:
     headers = [f"{c} ({display_unit(c)})" if display_unit(c) else c for c in DESIGN_COLUMNS]
-    order = figures.ordered(metrics["controller"].drop_nulls().unique().to_list())
+    order = ordered(metrics["controller"].drop_nulls().unique().to_list())
     frame = metrics.with_columns(pl.col("controller").replace_strict(
         {c: i for i, c in enumerate(order)}, default=len(order), return_dtype=pl.Int64)
         .alias("_order")).sort("scene", "_order", "clearance_mm", "tilt_deg", "seed",
@@ -408,12 +406,7 @@ def trials_table(metrics: pl.DataFrame) -> Block:
 # --- the report ------------------------------------------------------------------------------------
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block]:

@@ -31,7 +31,7 @@ from typing import Any
 import polars as pl
 from scipy.stats import binom
 
-from .figures import ordered
+from .selection import ordered
 
 Z95 = 1.959964
 LEVEL = 0.95

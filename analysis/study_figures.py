@@ -18,7 +18,8 @@ import numpy as np
 import polars as pl
 from matplotlib.figure import Figure
 
-from .figures import _save, color, ordered
+from .figures import _save, color
+from .selection import ordered
 from .studies import AXIS_TEXT
 
 

@@ -6,6 +6,8 @@
 
 from __future__ import annotations
 
+from contract.vocabulary import CONTROLLER_IDS
+
 from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, SingularJacobian, Task
 from .gains import HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGains, JointPDGains, with_overrides
 from .hybrid import HybridImpedance, HybridPF, HybridPFAbrupt
@@ -24,6 +26,8 @@ _LAWS = {
     HybridImpedance.id: (HybridImpedance, HybridImpedance.default_gains),
 }
 CONTROLLERS = tuple(_LAWS)
+if CONTROLLERS != CONTROLLER_IDS:
+    raise RuntimeError(f"the registered laws {CONTROLLERS} are not the contract's {CONTROLLER_IDS}")
 
 
 def default_gains(controller_id: str):

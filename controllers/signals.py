@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contract.vocabulary import FAULT_CODES  # what Command.fault can say
+
 from .model import ArmModel
 
 
@@ -45,11 +47,6 @@ class Reference:
     def still(x: np.ndarray, f: np.ndarray | None = None) -> "Reference":
         zero = np.zeros(3)
         return Reference(np.asarray(x, float), zero, zero, zero if f is None else np.asarray(f, float), zero, zero)
-
-
-FAULT_CODES = ("non_finite_joint_state", "non_finite_wrench", "singular_jacobian", "non_finite_torque")
-"""What ``Command.fault`` can say ('' for none): inputs the law could not use, or a torque it could not
-form. On a fault the controller holds its last torque (``Controller._hold``)."""
 
 
 @dataclass(frozen=True)

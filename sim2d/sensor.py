@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-JR3_RANGE = (100.0, 200.0, 7.0)  # Table 1: Fx, Fy (N); Fz (N); Mx..Mz (N m), mapped to (fy, fz, mx)
+from contract.vocabulary import JR3_RANGE
+
 
 
 @dataclass(frozen=True)

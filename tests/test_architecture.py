@@ -9,15 +9,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-ROOMS = ("sim2d", "controllers", "trials", "analysis")
+ROOMS = ("contract", "sim2d", "controllers", "trials", "analysis")
 # what each room may import of the others, and which third-party packages it may not
 ALLOWED = {
-    "sim2d": set(),
-    "controllers": set(),
-    "trials": {"sim2d", "controllers", "analysis"},
-    "analysis": set(),
+    "contract": set(),
+    "sim2d": {"contract"},
+    "controllers": {"contract"},
+    "trials": {"contract", "sim2d", "controllers", "analysis"},
+    "analysis": {"contract"},
 }
 FORBIDDEN_THIRD_PARTY = {
+    "contract": {"pymunk", "rerun", "numpy"},  # data and schemas, readable by any room
     "controllers": {"pymunk", "mcap", "rerun", "polars"},
     "analysis": {"pymunk", "rerun"},
     "trials": {"pymunk"},  # the plant's engine stays behind sim2d

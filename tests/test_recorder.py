@@ -1,7 +1,7 @@
 """The trial recorder (trials/recorder.py) against the log loader (analysis/logs.py).
 
 Oracles: a synthetic trial of known values written and read back must give the same numbers
-bit for bit, the topics and fields of DESIGN.md, and the files' lifecycle (``.partial`` until
+bit for bit, the topics and fields of docs/log-format.md, and the files' lifecycle (``.partial`` until
 ``finish()``); damaged logs must give their intact prefix and say what happened.
 """
 
@@ -464,10 +464,10 @@ def test_scene_views_frame_the_fixture_with_z_drawn_up():
 
 def test_foxglove_scene_messages_are_valid_against_foxgloves_own_schema(recorded):
     """Every /scene message against the official foxglove.SceneUpdate JSON schema
-    (@foxglove/schemas 2.1.0, vendored in trials/schemas)."""
+    (@foxglove/schemas 2.1.0, vendored in contract/schemas)."""
     import jsonschema
 
-    from trials import topics
+    from contract import topics
 
     official = orjson.loads((Path(topics.__file__).parent / "schemas" / "foxglove.SceneUpdate.json").read_bytes())
     validator = jsonschema.validators.validator_for(official)(official)

@@ -27,6 +27,8 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from contract.files import MCAP_SUFFIX, METRICS, PARTIAL_SUFFIX, REPORT, RRD_SUFFIX, SPEC, TRIALS
+
 from . import pool
 from .errors import BadInput
 from .params import TrialParams
@@ -36,7 +38,6 @@ from .spec import Spec, SpecError, parse
 
 EXECUTORS = ("local", "ray")
 RAY_CONNECT_TIMEOUT_S = 5.0
-PARTIAL_SUFFIX = ".partial"
 
 
 @dataclass
@@ -65,10 +66,10 @@ def check_rundir(rundir: Path) -> Path:
     if rundir.exists() and not rundir.is_dir():
         raise BadInput(f"--out {rundir}: exists and is not a directory")
     try:
-        (rundir / "trials").mkdir(parents=True, exist_ok=True)
+        (rundir / TRIALS).mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise BadInput(f"--out {rundir}: cannot create it ({error.strerror})") from None
-    for folder in (rundir, rundir / "trials"):
+    for folder in (rundir, rundir / TRIALS):
         if not os.access(folder, os.W_OK | os.X_OK):
             raise BadInput(f"--out {folder}: not writable")
     return rundir
@@ -77,9 +78,9 @@ def check_rundir(rundir: Path) -> Path:
 def _remove_trial_files(rundir: Path, keep: set[str]) -> int:
     """Delete the logs of trials not in ``keep``; returns how many trials had files."""
     removed = set()
-    for path in (rundir / "trials").iterdir():
+    for path in (rundir / TRIALS).iterdir():
         trial_id = path.name.split(".", 1)[0]
-        if trial_id not in keep and path.suffix in (".mcap", ".rrd", PARTIAL_SUFFIX):
+        if trial_id not in keep and path.suffix in (MCAP_SUFFIX, RRD_SUFFIX, PARTIAL_SUFFIX):
             path.unlink(missing_ok=True)
             removed.add(trial_id)
     return len(removed)
@@ -89,7 +90,7 @@ def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], d
     """Check RUNDIR against the spec; returns (trials to run, rows already done, trials removed)."""
     trials = spec.validate()
     wanted = {t.trial_id for t in trials}
-    spec_path = rundir / "spec.toml"
+    spec_path = rundir / SPEC
     previous_rows = read_index(rundir)
     same_spec = False
     if spec_path.exists():
@@ -105,7 +106,7 @@ def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], d
     removed = 0
     if force:
         removed = _remove_trial_files(rundir, wanted if same_spec else set())
-        for stale in ("metrics.parquet", "report"):  # they describe the previous run
+        for stale in (METRICS, REPORT):  # they describe the previous run
             target = rundir / stale
             if target.is_dir():
                 shutil.rmtree(target)
@@ -177,7 +178,7 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
 def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict]) -> None:
     """After the executor stopped (done or interrupted): remove what killed workers left partial,
     and enter in the index any complete log of this batch that finished unrecorded."""
-    for path in (rundir / "trials").glob(f"*{PARTIAL_SUFFIX}"):
+    for path in (rundir / TRIALS).glob(f"*{PARTIAL_SUFFIX}"):
         if path.name.split(".", 1)[0] in by_id:
             path.unlink(missing_ok=True)
     for trial_id, params in by_id.items():

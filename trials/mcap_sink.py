@@ -41,7 +41,8 @@ from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 from mcap.writer import __version__ as MCAP_VERSION
 
-from . import topics as tp
+from contract import topics as tp
+from contract.vocabulary import ARM_EVERY_TICKS
 
 if TYPE_CHECKING:
     from .recorder import TickBlock
@@ -241,7 +242,7 @@ class McapSink:
 
     def __init__(self, path: Path, metadata: Mapping[str, Any],
                  environment: Mapping[str, Sequence[Sequence[float]]], *,
-                 scene_every: int = 10, fast: bool = True) -> None:
+                 scene_every: int = ARM_EVERY_TICKS, fast: bool = True) -> None:
         if scene_every < 1:
             raise ValueError(f"scene_every must be >= 1, got {scene_every!r}")
         self.path = Path(path)

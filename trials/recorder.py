@@ -32,11 +32,13 @@ from typing import Any, Union
 
 import numpy as np
 
+from contract.files import PARTIAL_SUFFIX
+from contract.vocabulary import ARM_EVERY_TICKS
+
 from .mcap_sink import McapSink
 from .rerun_sink import RerunSink
 
 Vec3 = Union[tuple[float, float, float], Sequence[float], np.ndarray]
-PARTIAL_SUFFIX = ".partial"
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,7 +202,7 @@ class TrialRecorder:
 
     def __init__(self, mcap_path: Path, rrd_path: Path | None, metadata: Mapping[str, Any],
                  geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = 1000,
-                 scene_every: int = 10) -> None:
+                 scene_every: int = ARM_EVERY_TICKS) -> None:
         trial_id = metadata.get("trial_id")
         if not isinstance(trial_id, str) or not trial_id:
             raise ValueError(f"metadata['trial_id'] must be a non-empty string, got {trial_id!r}")

@@ -14,18 +14,17 @@ from __future__ import annotations
 import fcntl
 import os
 import socket
-import tempfile
 from pathlib import Path
+
+from contract.files import INDEX, LOCK, MCAP_SUFFIX, RRD_SUFFIX, TRIALS, write_atomically
 
 from .errors import BadInput
 
-INDEX = "index.parquet"
-LOCK = ".lock"
 
 
 def trial_paths(rundir: Path, trial_id: str) -> tuple[Path, Path]:
-    folder = Path(rundir) / "trials"
-    return folder / f"{trial_id}.mcap", folder / f"{trial_id}.rrd"
+    folder = Path(rundir) / TRIALS
+    return folder / f"{trial_id}{MCAP_SUFFIX}", folder / f"{trial_id}{RRD_SUFFIX}"
 
 
 def trial_is_complete(mcap_path: Path) -> bool:
@@ -54,19 +53,6 @@ def log_outcome(mcap_path: Path) -> dict | None:
     except Exception:
         return None
     return None
-
-
-def write_atomically(path: Path, write) -> None:
-    """``write(tmp_path)``, then rename the result over ``path``: a reader sees the old file or
-    the new one, never a half-written one. The temporary file is removed if writing fails."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_index(rundir: Path, rows: dict[str, dict]) -> None:

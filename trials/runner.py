@@ -24,6 +24,7 @@ import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
+from contract.vocabulary import ARM_EVERY_TICKS
 from sim2d import Plant
 
 from .loop import run_loop
@@ -33,9 +34,7 @@ from .rundir import trial_paths
 from .tasks import TrialSetup, build, make_controller
 
 RUNAWAY_RAD_S = 50.0  # far beyond any commanded motion: a blown-up simulation or controller
-ARM_EVERY_TICKS = 10  # the arm's drawing at 100 Hz is enough for the viewers
 BRAKED_LOG_S = 0.2  # after a protective stop: long enough to see the arm brake to rest
-OUTCOMES = ("ok", "diverged", "error")
 ZERO_TORQUE = (0.0, 0.0, 0.0)  # what the drives apply once a protective stop has cut them
 
 
@@ -83,7 +82,7 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
 def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, spawn: str | None = None) -> dict:
     """Run one trial; with ``record`` its log goes to ``rundir/trials`` (and, with ``spawn``, a
     viewer's gRPC URL, live to that viewer). Returns the index row:
-    trial_id, status (one of ``OUTCOMES``), reason ('' when ok), stop_t_s (the simulation time
+    trial_id, status (one of ``contract.vocabulary.OUTCOMES``), reason ('' when ok), stop_t_s (the simulation time
     of the event that ended a diverged trial, else None), wall_s, sim_s, ticks."""
     started = time.perf_counter()
     row = {"trial_id": params.trial_id, "status": "ok", "reason": "", "stop_t_s": None,
@@ -174,4 +173,4 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
     return row
 
 
-__all__ = ["OUTCOMES", "TrialDiverged", "run_trial"]
+__all__ = ["TrialDiverged", "run_trial"]

@@ -21,7 +21,7 @@ import numpy as np
 import controllers as C
 from controllers.model import ik
 from sim2d import ArmParams, JointFriction, Mount, PegScene, PhysicsParams, PlateScene, SensorParams, peg_tool, plate_tool
-from sim2d.sensor import JR3_RANGE
+from contract.vocabulary import JR3_RANGE
 
 from .params import TrialParams
 from .trajectory import cruise_distance, cruise_duration

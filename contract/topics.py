@@ -1,4 +1,4 @@
-"""The MCAP topics of a trial log (DESIGN.md, "MCAP topics"): names, fields and JSON Schemas.
+"""The MCAP topics of a trial log (docs/log-format.md): names, fields and JSON Schemas.
 
 Every topic is JSON-encoded (message encoding ``json``) and described by a JSON Schema
 (schema encoding ``jsonschema``). Log time = publish time = simulation time in nanoseconds.
@@ -29,6 +29,8 @@ from typing import Any
 
 import orjson
 
+from .vocabulary import FAULT_CODES
+
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 
 JOINT_STATE = "/joint_state"
@@ -41,7 +43,7 @@ SELECTION = "/selection"
 CONTROLLER_STATUS = "/controller_status"
 SCENE = "/scene"
 
-#: The DESIGN topics and their fields, in the order each message writes them.
+#: The per-tick topics and their fields, in the order each message writes them.
 TOPIC_FIELDS: dict[str, tuple[str, ...]] = {
     JOINT_STATE: ("q", "qd", "tau", "tau_friction"),
     EE: ("y", "z", "theta"),
@@ -130,10 +132,6 @@ SELECTION_SCHEMA = _object(
                   "interpolating [1]." + _NULL_NOTE)},
 )
 
-#: The controller's fault codes (controllers.signals.FAULT_CODES); '' is none. Kept here as data,
-#: so the log's schema does not depend on importing the controllers.
-FAULT_CODES = ("non_finite_joint_state", "non_finite_wrench", "singular_jacobian", "non_finite_torque")
-
 CONTROLLER_STATUS_SCHEMA = _object(
     "forcelab.ControllerStatus",
     "What the controller reported with its torques this tick.",
@@ -149,7 +147,7 @@ CONTROLLER_STATUS_SCHEMA = _object(
     },
 )
 
-#: Schema of each DESIGN topic (three topics share forcelab.PlanarPose).
+#: Schema of each per-tick topic (three topics share forcelab.PlanarPose).
 TOPIC_SCHEMAS: dict[str, dict[str, Any]] = {
     JOINT_STATE: JOINT_STATE_SCHEMA,
     EE: PLANAR_POSE_SCHEMA,

@@ -1,0 +1,19 @@
+"""How tables and figures pick and order trials of a metrics table: the shared choices."""
+
+from __future__ import annotations
+
+import polars as pl
+
+from contract.vocabulary import CONTROLLER_IDS
+
+
+def ordered(controllers: list[str]) -> list[str]:
+    """Controllers in the contract's order, unknown ones after, alphabetically."""
+    known = [c for c in CONTROLLER_IDS if c in controllers]
+    return known + sorted(set(controllers) - set(CONTROLLER_IDS))
+
+
+def nominal(frame: pl.DataFrame) -> pl.DataFrame:
+    """The trials at the paper's nominal parameters: those no grid axis beyond scene, clearance,
+    tilt, controller and seed labels (label '')."""
+    return frame.filter(pl.col("label").fill_null("") == "")

@@ -1,0 +1,22 @@
+"""Names and constants more than one room relies on, defined once."""
+
+from __future__ import annotations
+
+#: The control laws' ids, in the order tables and figures list them.
+CONTROLLER_IDS = ("joint_pd", "implicit", "impedance", "impedance_inner", "hybrid_pf", "hybrid_pf_abrupt",
+                  "hybrid_impedance")
+
+#: How a trial ends: ran its course; left the safe envelope (a physical result, log kept); the
+#: software failed (no log).
+OUTCOMES = ("ok", "diverged", "error")
+
+#: What a controller's fault can be ('' for none): inputs it could not use, or a torque it could not
+#: form. On a fault the law holds its last torque.
+FAULT_CODES = ("non_finite_joint_state", "non_finite_wrench", "singular_jacobian", "non_finite_torque")
+
+#: The wrist sensor's measuring ranges, Table 1 of the paper (JR3 IFS-67M25A25-I40): Fx, Fy 100 N;
+#: Fz 200 N; Mx-Mz 7 N m, mapped to forcelab's (fy, fz, mx).
+JR3_RANGE = (100.0, 200.0, 7.0)
+
+#: The arm is drawn for the viewers (Rerun, Foxglove's /scene) every this many control ticks.
+ARM_EVERY_TICKS = 10
