@@ -44,6 +44,7 @@ import numpy as np
 import orjson
 import polars as pl
 
+from contract import records
 from contract.files import MCAP_SUFFIX, read_parquet, write_atomically
 
 from .logs import LogError, read_trial
@@ -58,7 +59,6 @@ SWITCH_MIN_SPAN_S = 0.5
 LOSS_MIN_GAP_S = 0.005
 PLATE_FORCE_TOLERANCE = 0.2
 PLATE_FORCE_FLOOR_N = 1.0
-JR3_RANGE = (100.0, 200.0, 7.0)  # Table 1 of the paper, mapped to (fy, fz, mx)
 S_EPS = 1e-9
 PARALLEL_MIN_LOGS = 8
 
@@ -139,22 +139,39 @@ class Trial:
 
     # metadata and parameters
     def meta(self, *keys: str) -> Any:
-        """``metadata[k0][k1]...``, or Unavailable naming the missing key."""
-        value: Any = self.metadata
-        for i, key in enumerate(keys):
-            if not isinstance(value, dict) or key not in value or value[key] is None:
-                raise Unavailable(f"metadata {'.'.join(keys[:i + 1])} missing")
+        """``metadata[k0][k1]...`` of the ``trial`` record, read through the contract: the record
+        adapted to this version and its section ``k0`` checked against its schema. A record, section
+        or key that is missing or ill-typed is Unavailable naming it, never a default."""
+        if "record" not in self._memo:
+            try:
+                self._memo["record"] = records.adapt(self.metadata) if self.metadata else None
+            except records.RecordError as error:
+                self._memo["record"] = error
+        record = self._memo["record"]
+        if record is None:
+            raise Unavailable("metadata record 'trial' missing")
+        if isinstance(record, records.RecordError):
+            raise Unavailable(str(record))
+        try:
+            value: Any = records.checked_section(record, keys[0])
+        except records.RecordError as error:
+            raise Unavailable(str(error)) from None
+        for i, key in enumerate(keys[1:], start=2):
+            if not isinstance(value, dict) or value.get(key) is None:
+                raise Unavailable(f"metadata {'.'.join(keys[:i])} missing")
             value = value[key]
         return value
 
     def param(self, name: str) -> Any:
-        """A TrialParams field: from the log's metadata, else from the index row."""
-        params = self.metadata.get("params")
-        if isinstance(params, dict) and params.get(name) is not None:
-            return params[name]
-        if self.index_row is not None and self.index_row.get(name) is not None:
-            return self.index_row[name]
-        raise Unavailable(f"parameter {name} in neither the log's metadata nor the index")
+        """A TrialParams field: from the log's ``params`` (checked), else from the index row."""
+        try:
+            value = self.meta("params", name)
+        except Unavailable as error:
+            if self.index_row is not None and self.index_row.get(name) is not None:
+                return self.index_row[name]
+            raise Unavailable(f"parameter {name} in neither the log's metadata ({error.reason}) nor "
+                              "the index") from None
+        return value
 
     @property
     def scene(self) -> str:
@@ -245,10 +262,8 @@ class Trial:
         """The task's force direction: the approach axis if it is force-controlled (plate: y),
         else the first force axis (peg: z)."""
         axes = self.force_axes()
-        approach = self.metadata.get("task", {}).get("approach_axis", 0)
-        if isinstance(approach, int) and 0 <= approach < 3 and axes[approach]:
-            return approach
-        return axes.index(True) if any(axes) else 1
+        approach = self.meta("task", "approach_axis")
+        return approach if axes[approach] else axes.index(True)
 
 
 # --- identity columns ----------------------------------------------------------------------------
@@ -316,13 +331,7 @@ def status(tr: Trial) -> str:
 # --- outcome ---------------------------------------------------------------------------------------
 
 def _sensor_range(tr: Trial) -> tuple[float, float, float]:
-    sensor = tr.metadata.get("sensor")
-    if isinstance(sensor, dict):
-        for key in ("range_", "range"):
-            value = sensor.get(key)
-            if isinstance(value, list) and len(value) == 3:
-                return tuple(float(v) for v in value)  # type: ignore[return-value]
-    return JR3_RANGE
+    return tuple(float(v) for v in tr.meta("sensor", "range"))  # type: ignore[return-value]
 
 
 @metric("success", "", pl.Boolean)
@@ -333,8 +342,8 @@ def success(tr: Trial) -> bool:
     peg: the TCP (peg tip) ends within 1.0 mm of the desired path's end in Y
     (``trajectory.end[0]``, itself 0.5 mm short of the bore's bottom: full depth), i.e.
     y(t_last) >= end_y - 1.0 mm, and the contact force never exceeded the wrist sensor's range on
-    any axis (max |fy| < 100 N and max |fz| < 200 N of ``/contact``: the JR3's Table 1 ranges, or
-    ``sensor.range_`` of the metadata).
+    any axis (max |fy| and max |fz| of ``/contact`` below the metadata's ``sensor.range``: the
+    JR3's Table 1 ranges, 100 and 200 N).
     plate: |final_tilt_deg| < 0.2 deg, ``in_contact`` on every sample of the last 0.5 s, and
     steady_force_error_n <= 20 % of |F_d| along the push axis (1 N if F_d = 0)."""
     state = tr.value("status")

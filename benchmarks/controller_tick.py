@@ -26,7 +26,7 @@ REPEATS = 3
 def recorded_inputs(controller_id: str):
     arm = ArmParams().with_tool(plate_tool())
     scene = PlateScene(tilt_deg=0.0, mount=Mount(stiffness_n_per_m=2e4))
-    model = C.ArmModel.from_arm_dict(dataclasses.asdict(arm))
+    model = C.ArmModel.from_arm_record(dataclasses.asdict(arm))
     task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - 0.005)
     start = np.array([scene.wall_y_m - 0.02, scene.wall_center_z_m, 0.0])
     end = start + np.array([0.02, 0.03, 0.0])

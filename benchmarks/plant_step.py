@@ -28,7 +28,7 @@ ROUNDS, TICKS_PER_ROUND = 15, 200
 def pressed_peg() -> tuple[Plant, np.ndarray]:
     """A peg 20 mm inside a 0.5 mm-clearance bore, pressed down and forward: in contact."""
     arm, scene = ArmParams(), PegScene(clearance_mm=0.5)
-    model = ArmModel.from_arm_dict(dataclasses.asdict(arm))
+    model = ArmModel.from_arm_record(dataclasses.asdict(arm))
     q0 = ik(model, np.array([scene.entry_y_m + 0.02, scene.axis_z_m - 0.0002, 0.0]))
     plant = Plant(arm, scene, q0)
     d = dynamics(model, q0, np.zeros(3))

@@ -150,11 +150,11 @@ class ArmModel:
         )
 
     @classmethod
-    def from_arm_dict(cls, d: dict) -> "ArmModel":
-        """Build the model from ``dataclasses.asdict(sim2d.arm.ArmParams(...))``.
-
-        Only the rigid-body keys are read; friction and joint limits belong to the plant.
-        """
+    def from_arm_record(cls, d: dict) -> "ArmModel":
+        """Build the model from an arm record, the layout ``contract.records.ARM`` defines (what a
+        trial's log stores as ``arm``: per link length, mass, centre of mass and inertia, the tool
+        likewise, base, gravity, torque limits). Only the rigid-body keys are read; friction and
+        joint limits belong to the plant."""
         links, tool = d["links"], d["tool"]
         return cls(
             link_lengths_m=tuple(link["length_m"] for link in links),

@@ -20,7 +20,7 @@ DT = 1e-3
 
 
 def model_of(arm: ArmParams) -> C.ArmModel:
-    return C.ArmModel.from_arm_dict(dataclasses.asdict(arm))
+    return C.ArmModel.from_arm_record(dataclasses.asdict(arm))
 
 
 def build(controller_id, arm, scene, x0, task, gains=None, sensor=SensorParams()):

@@ -27,34 +27,42 @@ from analysis import logs
 from analysis.metrics import (DESIGN_COLUMNS, METRICS, SCHEMA, RunDirError, analyse_trial,
                               compute_metrics, frame_of)
 from analysis.report import main, write_report
+from contract.records import check_trial_record
+from trials.params import TrialParams
 from trials.recorder import Tick, TrialRecorder, partial_path
+from trials.runner import trial_metadata
+from trials.tasks import build, make_controller
 
 DT = 1e-3
 
 
 def metadata(trial_id: str, scene: str, controller: str, n: int, **extra) -> dict:
-    """A ``trial`` record in trials/runner.py's format (the keys analysis reads, and a few more)."""
+    """A ``trial`` record in the contract's format: a real trial's record, with the scene,
+    trajectory and task of these synthetic signals; checked against the schema."""
+    setup = build(TrialParams(scene=scene, controller=controller))
+    real = trial_metadata(setup, make_controller(setup).gains)
     if scene == "peg":
-        scene_record = {"kind": "peg", "clearance_mm": 0.5, "peg_diameter_mm": 30.0,
+        scene_record = {"clearance_mm": 0.5, "peg_diameter_mm": 30.0,
                         "bore_diameter_mm": 30.5, "entry_y_m": 0.51, "axis_z_m": 0.3,
                         "bottom_y_m": 0.5405, "depth_mm": 30.5, "chamfer_mm": 2.0,
                         "polygons": {"bottom": [[0.5405, 0.2], [0.56, 0.2], [0.56, 0.4]]}}
         trajectory = {"start": [0.50, 0.3, 0.0], "end": [0.54, 0.3, 0.0], "force": [0.0, 0.0, 0.0]}
         task = {"force_axes": [False, True, False], "approach_axis": 0, "switch_start_m": None}
     else:
-        scene_record = {"kind": "plate", "tilt_deg": 3.0, "wall_y_m": 0.65, "wall_center_z_m": 0.3,
+        scene_record = {"tilt_deg": 3.0, "wall_y_m": 0.65, "wall_center_z_m": 0.3,
                         "polygons": {"wall": [[0.65, 0.1], [0.7, 0.1], [0.7, 0.5], [0.65, 0.5]]}}
         trajectory = {"start": [0.63, 0.3, math.radians(3)], "end": [0.665, 0.3, math.radians(3)],
                       "force": [10.0, 0.0, 0.0]}
         task = {"force_axes": [True, False, True], "approach_axis": 0, "switch_start_m": 0.645}
     trajectory["duration_s"] = n * DT
-    params = {"controller": controller, "scene": scene, "seed": 0, "clearance_mm": 0.5,
+    params = {**real["params"], "controller": controller, "scene": scene, "seed": 0, "clearance_mm": 0.5,
               "tilt_deg": 3.0, "misalignment_mm": -14.0, "friction": True,
               "sensor_noise_n": 0.3, "env_stiffness_n_per_m": 0.0, "model_mass_scale": 1.0,
               "gains": {}, "label": ""}
-    return {"trial_id": trial_id, "params": params, "scene": scene_record,
-            "trajectory": trajectory, "task": task, "gains": {}, "arm": {}, "physics": {"dt": DT},
-            "sensor": {"range_": [100.0, 200.0, 7.0]}, "software": {"forcelab": "test"}, **extra}
+    record = {**real, "trial_id": trial_id, "params": params, "scene": {**real["scene"], **scene_record},
+              "trajectory": {**real["trajectory"], **trajectory}, "task": {**real["task"], **task},
+              "software": {"forcelab": "test"}, **extra}
+    return check_trial_record(record)
 
 
 def blank(n: int) -> dict[str, np.ndarray]:

@@ -38,7 +38,7 @@ N_RANDOM = 25
 
 
 def default_model() -> ArmModel:
-    return ArmModel.from_arm_dict(dataclasses.asdict(ArmParams()))
+    return ArmModel.from_arm_record(dataclasses.asdict(ArmParams()))
 
 
 def lopsided_model() -> ArmModel:
@@ -338,9 +338,9 @@ def test_ik_raises_on_unreachable_or_invalid_pose(pose):
 # --- Construction from the plant's data, validation and model error.
 
 
-def test_from_arm_dict_reads_the_plant_parameters():
+def test_from_arm_record_reads_the_plant_parameters():
     params = ArmParams().with_tool(plate_tool())
-    m = ArmModel.from_arm_dict(dataclasses.asdict(params))
+    m = ArmModel.from_arm_record(dataclasses.asdict(params))
     assert m.link_lengths_m == tuple(link.length_m for link in params.links)
     assert m.link_masses_kg == tuple(link.mass_kg for link in params.links)
     assert m.link_coms_m == tuple(link.com_m for link in params.links)

@@ -21,7 +21,7 @@ OUT_OF_REACH = PegScene(entry_y_m=5.0)  # the environment exists, but the arm ca
 
 
 def model_of(arm: ArmParams) -> ArmModel:
-    return ArmModel.from_arm_dict(dataclasses.asdict(arm))
+    return ArmModel.from_arm_record(dataclasses.asdict(arm))
 
 
 def test_model_and_plant_accelerations_agree_at_the_default_substep():

@@ -24,6 +24,7 @@ import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
+from contract.records import SCHEMA_VERSION, check_outcome_record, check_trial_record
 from contract.vocabulary import ARM_EVERY_TICKS
 from sim2d import Plant
 
@@ -57,13 +58,14 @@ def software_versions() -> dict:
 
 
 def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
-    """The ``trial`` MCAP metadata record: enough to re-run the trial and to check the log against
-    rigid-body dynamics without this code."""
-    scene = setup.scene
+    """The ``trial`` MCAP metadata record (``contract.records``, checked against its schema here):
+    enough to re-run the trial and to check the log against rigid-body dynamics without this code."""
+    scene, sensor = setup.scene, setup.sensor
     scene_record = {"kind": scene.kind, **dataclasses.asdict(scene), "polygons": scene.polygons()}
     if scene.kind == "peg":
         scene_record.update(bore_diameter_mm=scene.bore_diameter_mm, bottom_y_m=scene.bottom_y_m)
-    return {
+    return check_trial_record({
+        "schema_version": SCHEMA_VERSION,
         "trial_id": setup.params.trial_id,
         "params": setup.params.as_dict(),
         "scene": scene_record,
@@ -71,12 +73,13 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
                        "duration_s": setup.duration_s, "speed_mps": setup.params.speed_mps},
         "task": dataclasses.asdict(setup.task),
         "gains": dataclasses.asdict(resolved_gains),
-        "arm": dataclasses.asdict(setup.arm),
+        "arm": setup.arm_record,
         "physics": dataclasses.asdict(setup.physics),
-        "sensor": dataclasses.asdict(setup.sensor),
+        "sensor": {"noise_std": list(sensor.noise_std), "bias": list(sensor.bias), "lowpass_hz": sensor.lowpass_hz,
+                   "range": list(sensor.range_)},
         "software": software_versions(),
         "seed": setup.params.seed,
-    }
+    })
 
 
 def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, spawn: str | None = None) -> dict:
@@ -168,7 +171,7 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         return row
     row.update(ticks=count, sim_s=count * dt)
     if recorder is not None:
-        recorder.finish({key: row[key] for key in ("status", "reason", "stop_t_s", "ticks", "sim_s")})
+        recorder.finish(check_outcome_record({key: row[key] for key in ("status", "reason", "stop_t_s", "ticks", "sim_s")}))
     row["wall_s"] = time.perf_counter() - started
     return row
 

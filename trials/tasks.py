@@ -21,6 +21,7 @@ import numpy as np
 import controllers as C
 from controllers.model import ik
 from sim2d import ArmParams, JointFriction, Mount, PegScene, PhysicsParams, PlateScene, SensorParams, peg_tool, plate_tool
+from contract.records import check_section
 from contract.vocabulary import JR3_RANGE
 
 from .params import TrialParams
@@ -37,6 +38,7 @@ class TrialSetup:
 
     params: TrialParams
     arm: ArmParams
+    arm_record: dict  # the arm as the contract lays it out (contract.records.ARM)
     scene: PegScene | PlateScene
     physics: PhysicsParams
     sensor: SensorParams
@@ -86,14 +88,16 @@ def build(params: TrialParams) -> TrialSetup:
         task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - PLATE_SWITCH_MARGIN_M,
                       sensor_range=JR3_RANGE)
     arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction))
-    model = C.with_model_error(C.ArmModel.from_arm_dict(dataclasses.asdict(arm)), mass_scale=params.model_mass_scale)
+    arm_record = check_section("arm", dataclasses.asdict(arm))  # the contract's layout, for the model and the log
+    model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale)
     noise = params.sensor_noise_n
     sensor = SensorParams(noise_std=(noise, noise, noise / 30), lowpass_hz=params.sensor_lowpass_hz)
     physics = PhysicsParams(substeps=params.substeps)
     C.make_controller(params.controller, model, task, physics.dt, params.gains)  # validates the gains
     distance = float(np.linalg.norm(end - start))
     duration = cruise_duration(distance, params.speed_mps, RAMP_S) + params.hold_s
-    return TrialSetup(params, arm, scene, physics, sensor, model, task, ik(model, start), start, end, force, duration)
+    return TrialSetup(params, arm, arm_record, scene, physics, sensor, model, task, ik(model, start), start, end,
+                      force, duration)
 
 
 def make_controller(setup: TrialSetup) -> C.Controller:

@@ -1,0 +1,177 @@
+"""The log's metadata records, ``trial`` and ``outcome``, and their versioned JSON Schemas.
+
+The runner checks the whole ``trial`` record against ``TRIAL_SCHEMA`` before it writes a log, so a
+renamed field anywhere upstream stops the trial instead of changing what the logs say. Readers go
+through ``adapt`` (a record of an older version is brought to this one by an explicit adapter, one
+of an unknown version refused) and check each section against its schema as they use it
+(``checked_section``): a missing or ill-typed key is a ``RecordError`` naming it, never a default.
+MCAP stores each top-level value as JSON text; these functions see the decoded values.
+
+Versions: 0 (no ``schema_version`` key): the sensor's range was stored as ``range_``, and there was
+no ``arm.brake_nm`` (no protective stop existed). 1: this module.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+TRIAL_RECORD, OUTCOME_RECORD = "trial", "outcome"
+SCHEMA_VERSION = 1
+DRAFT = "https://json-schema.org/draft/2020-12/schema"
+
+
+class RecordError(ValueError):
+    """A metadata record (or a section of one) that does not satisfy its schema."""
+
+
+def _number(nullable: bool = False) -> dict:
+    return {"type": ["number", "null"]} if nullable else {"type": "number"}
+
+
+def _numbers(n: int, nullable: bool = False) -> dict:
+    return {"type": "array", "items": _number(nullable), "minItems": n, "maxItems": n}
+
+
+def _object(properties: dict, required: tuple[str, ...] | None = None) -> dict:
+    """An object with ``properties``, all required unless ``required`` says which; other keys are
+    allowed (a newer writer may add some)."""
+    return {"type": "object", "properties": properties,
+            "required": list(properties if required is None else required)}
+
+
+LINK = _object({"length_m": _number(), "mass_kg": _number(), "com_m": _number(), "inertia_kgm2": _number()})
+TOOL = _object({"shape": {"enum": ["peg", "plate"]}, "length_m": _number(), "width_m": _number(),
+                "mass_kg": _number(), "com_m": _number(), "inertia_kgm2": _number(),
+                "thickness_m": _number(), "tip_chamfer_m": _number()})
+#: The arm as simulated: what a reader needs to check the log against rigid-body dynamics.
+ARM = _object({
+    "links": {"type": "array", "items": LINK, "minItems": 3, "maxItems": 3},
+    "tool": TOOL,
+    "friction": _object({"coulomb_nm": _numbers(3), "viscous_nms": _numbers(3), "enabled": {"type": "boolean"}}),
+    "q_min_rad": _numbers(3), "q_max_rad": _numbers(3), "tau_max_nm": _numbers(3),
+    "brake_nm": {"anyOf": [_numbers(3), {"type": "null"}]},
+    "base_yz_m": _numbers(2), "gravity_mps2": _number(),
+})
+_POLYGONS = {"type": "object", "additionalProperties": {"type": "array", "items": _numbers(2), "minItems": 2}}
+_MOUNT = _object({"stiffness_n_per_m": _number(nullable=True), "damping_ns_per_m": _number(), "mass_kg": _number()})
+SCENE = {
+    **_object({"kind": {"enum": ["peg", "plate"]}, "polygons": _POLYGONS, "contact_mu": _number(),
+               "mount": _MOUNT}),
+    "allOf": [
+        {"if": {"properties": {"kind": {"const": "peg"}}},
+         "then": _object({k: _number() for k in ("clearance_mm", "peg_diameter_mm", "bore_diameter_mm",
+                                                   "entry_y_m", "bottom_y_m", "axis_z_m", "chamfer_mm")})},
+        {"if": {"properties": {"kind": {"const": "plate"}}},
+         "then": _object({k: _number() for k in ("tilt_deg", "wall_y_m", "wall_center_z_m")})},
+    ],
+}
+#: The trial fields the analysis groups and labels by (every field is written; these must be).
+PARAMS = _object({
+    "controller": {"type": "string"}, "scene": {"enum": ["peg", "plate"]}, "seed": {"type": "integer"},
+    "clearance_mm": _number(), "tilt_deg": _number(), "misalignment_mm": _number(),
+    "friction": {"type": "boolean"}, "sensor_noise_n": _number(), "env_stiffness_n_per_m": _number(),
+    "model_mass_scale": _number(), "gain_set": {"type": "string"}, "gains": {"type": "object"},
+    "label": {"type": "string"},
+})
+SECTIONS: dict[str, dict] = {
+    "schema_version": {"const": SCHEMA_VERSION},
+    "trial_id": {"type": "string", "minLength": 1},
+    "seed": {"type": "integer"},
+    "params": PARAMS,
+    "scene": SCENE,
+    "trajectory": _object({"start": _numbers(3), "end": _numbers(3), "force": _numbers(3),
+                           "duration_s": _number(), "speed_mps": _number()}),
+    "task": _object({"force_axes": {"type": "array", "items": {"type": "boolean"}, "minItems": 3, "maxItems": 3},
+                     "approach_axis": {"enum": [0, 1, 2]}, "switch_start_m": _number(nullable=True),
+                     "sensor_range": {"anyOf": [_numbers(3), {"type": "null"}]}}),
+    "gains": {"type": "object"},
+    "arm": ARM,
+    "physics": _object({"dt": _number(), "substeps": {"type": "integer"}, "iterations": {"type": "integer"}}),
+    "sensor": _object({"noise_std": _numbers(3), "bias": _numbers(3), "lowpass_hz": _number(nullable=True),
+                       "range": _numbers(3)}),
+    "software": {"type": "object", "additionalProperties": {"type": "string"}},
+}
+TRIAL_SCHEMA = {"$schema": DRAFT, "title": "forcelab.TrialRecord", **_object(SECTIONS)}
+OUTCOME_SCHEMA = {"$schema": DRAFT, "title": "forcelab.OutcomeRecord", **_object({
+    "status": {"enum": ["ok", "diverged"]}, "reason": {"type": "string"}, "stop_t_s": _number(nullable=True),
+    "ticks": {"type": "integer"}, "sim_s": _number()})}
+
+_validators: dict[int, Any] = {}
+
+
+def _check(value: Any, schema: dict, where: str, whole: bool = False) -> None:
+    """RecordError naming where (``where`` then the path inside it) the first violation is."""
+    from jsonschema import Draft202012Validator
+    from jsonschema.exceptions import best_match
+
+    validator = _validators.get(id(schema))
+    if validator is None:
+        validator = _validators[id(schema)] = Draft202012Validator(schema)
+    error = best_match(validator.iter_errors(value))
+    if error is not None:
+        path = ".".join(str(p) for p in error.absolute_path)
+        raise RecordError(f"{where}{(' ' if whole else '.') + path if path else ''}: {error.message}")
+
+
+def plain(value: Any) -> Any:
+    """``value`` as JSON holds it: tuples (of dataclasses.asdict) as lists, all the way down."""
+    if isinstance(value, dict):
+        return {key: plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(item) for item in value]
+    return value
+
+
+def check_trial_record(record: dict) -> dict:
+    """The whole ``trial`` record against ``TRIAL_SCHEMA`` (what the runner writes); returns it as
+    JSON holds it (``plain``)."""
+    record = plain(record)
+    _check(record, TRIAL_SCHEMA, "trial record", whole=True)
+    return record
+
+
+def check_outcome_record(record: dict) -> dict:
+    record = plain(record)
+    _check(record, OUTCOME_SCHEMA, "outcome record", whole=True)
+    return record
+
+
+def adapt(record: dict) -> dict:
+    """A ``trial`` record as this version reads it: version 0 through its adapter, this version
+    as it is; any other is refused."""
+    version = record.get("schema_version")
+    if version is None:
+        return _from_version_0(record)
+    if version != SCHEMA_VERSION:
+        raise RecordError(f"trial record schema_version {version!r}: this forcelab reads versions 0 and "
+                          f"{SCHEMA_VERSION}")
+    return record
+
+
+def _from_version_0(record: dict) -> dict:
+    out = {**record, "schema_version": SCHEMA_VERSION}
+    sensor = record.get("sensor")
+    if isinstance(sensor, dict) and "range_" in sensor and "range" not in sensor:
+        out["sensor"] = {k if k != "range_" else "range": v for k, v in sensor.items()}
+    arm = record.get("arm")
+    if isinstance(arm, dict) and "brake_nm" not in arm:
+        out["arm"] = {**arm, "brake_nm": None}  # version 0 had no brakes
+    return out
+
+
+def check_section(name: str, value: Any) -> Any:
+    """``value`` checked as the record's section ``name`` (a writer building one part); returns it
+    as JSON holds it (``plain``)."""
+    value = plain(value)
+    _check(value, SECTIONS[name], f"trial record {name}")
+    return value
+
+
+def checked_section(record: dict, name: str) -> Any:
+    """One top-level section of an adapted record, checked against its schema."""
+    if name not in SECTIONS:
+        raise RecordError(f"trial record has no section {name!r} in version {SCHEMA_VERSION}")
+    if name not in record:
+        raise RecordError(f"trial record {name}: missing")
+    _check(record[name], SECTIONS[name], f"trial record {name}")
+    return record[name]
