@@ -9,7 +9,9 @@ Everything that runs per physics substep runs inside Chipmunk, in C:
   torque is the Coulomb level;
 - joint limits are rotary limit joints.
 
-Readings are taken once per tick, from the tick's last substep, as a sampling sensor would: the
+Chipmunk's internals (its C step, batched readers, struct fields) are reached only through
+``chipmunk.py``, which proves each layout when imported. Readings are taken once per tick, from the
+tick's last substep, as a sampling sensor would: the
 contact wrench from that substep's contact impulses (per contact point, so its moment is exact), and
 the wrist wrench from the tool's momentum balance over that substep (see ``_wrist_wrench``).
 """
@@ -17,14 +19,12 @@ the wrist wrench from the tool's momentum balance over that substep (see ``_wris
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 import pymunk
-from pymunk import batch
-from pymunk._chipmunk_cffi import ffi, lib
 
+from . import chipmunk as cp
 from .arm import N_JOINTS, ArmParams
 from .scenes import PegScene, Scene, check_tool_fits
 from .sensor import SensorParams, WristSensor
@@ -32,20 +32,12 @@ from .sensor import SensorParams, WristSensor
 # A torque source as a rotary spring: torque = K (rest - q); with K this small, the change of q
 # within one tick alters the torque by ~1e-11 N m.
 _ACTUATOR_STIFFNESS = 1e-9
-# cpSimpleMotor = cpConstraint (13 words) + rate, iSum, jAcc: the signed friction impulse, which
-# Pymunk only exposes as a magnitude. Proved once at import (``_check_motor_layout``).
-_MOTOR_JACC_WORD = 15
-_ARBITER_FIELDS = (
-    batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.CONTACT_COUNT
-    | batch.ArbiterFields.TOTAL_IMPULSE | batch.ArbiterFields.POINT_A_1 | batch.ArbiterFields.POINT_B_1
-    | batch.ArbiterFields.DISTANCE_1 | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2
-    | batch.ArbiterFields.DISTANCE_2
-)  # per arbiter: 3 ints (A id, B id, count) and 12 floats, point 2 zero-filled when count is 1
-_ARBITER_INTS, _ARBITER_FLOATS = struct.Struct("3P"), struct.Struct("12d")
-_BODY_FIELDS = (batch.BodyFields.POSITION | batch.BodyFields.ANGLE | batch.BodyFields.VELOCITY
-                | batch.BodyFields.ANGULAR_VELOCITY)  # per body, in the order added: y, z, angle, vy, vz, omega
-_LINK_FLOATS = 6 * N_JOINTS
-_WORD = np.dtype(np.uintp).itemsize
+# where each link's state is in a cp.BodyStates read (links are the first bodies added)
+_A1, _A2, _A3 = (cp.at(i, cp.ANGLE) for i in range(N_JOINTS))
+_W1, _W2, _W3 = (cp.at(i, cp.OMEGA) for i in range(N_JOINTS))
+_Y2, _Z2, _Y3, _Z3 = cp.at(1, cp.Y), cp.at(1, cp.Z), cp.at(2, cp.Y), cp.at(2, cp.Z)
+_VY3, _VZ3 = cp.at(2, cp.VY), cp.at(2, cp.VZ)
+_IMPULSE = cp.MOTOR_IMPULSE_WORD  # cp.motor_impulse, inlined: it runs per joint per tick
 _TOOL_CATEGORY = 0b01
 PLATE_CORNER_RADIUS_M = 0.001
 _ENV_CATEGORY = 0b10
@@ -95,35 +87,6 @@ class PlantState:
     max_penetration_m: float
 
 
-def _batched_reader(fields, iterator: str):
-    """(buffer, data, iterator) for reading ``fields`` of every arbiter or body in one call into
-    Chipmunk: pymunk.batch's own readers, minus their allocations on every call (~2 us each)."""
-    buffer = batch.Buffer()
-    data = ffi.new("pmBatchedData *")
-    data.fields = fields.value
-    data.floatArray = buffer._float_arr
-    data.intArray = buffer._int_arr
-    return buffer, data, ffi.addressof(lib, iterator)
-
-
-def _check_motor_layout() -> None:
-    """Prove ``_MOTOR_JACC_WORD`` on a motor braking a spinning body: the word must hold the
-    clamped impulse with the sign that slows the body, on this build of Chipmunk."""
-    space = pymunk.Space()
-    body = pymunk.Body(1.0, 1.0)
-    body.angular_velocity = 1.0
-    motor = pymunk.SimpleMotor(body, space.static_body, 0.0)
-    motor.max_force = 10.0  # 0.1 N s over the step: less than stopping the body needs
-    space.add(body, motor)
-    space.step(0.01)
-    j_acc = ffi.cast("double *", motor._constraint)[_MOTOR_JACC_WORD]
-    if abs(j_acc - 0.1) > 1e-12 or abs(j_acc - motor.impulse) > 1e-12:
-        raise RuntimeError("Chipmunk's cpSimpleMotor layout changed: update _MOTOR_JACC_WORD")
-
-
-_check_motor_layout()
-
-
 class Plant:
     """The arm of ``arm`` in ``scene``, starting at rest at joint angles ``q0``."""
 
@@ -156,14 +119,9 @@ class Plant:
         self._shape_count = 0
         self._build_arm()
         self._build_environment()
-        self._arbiter_buf, self._batch_data, self._batch_iterator = _batched_reader(
-            _ARBITER_FIELDS, "pmSpaceArbiterIteratorFuncBatched")
-        self._body_buf, self._body_data, self._body_iterator = _batched_reader(
-            _BODY_FIELDS, "pmSpaceBodyGetIteratorFuncBatched")
-        ids = batch.Buffer()
-        batch.get_space_bodies(space, batch.BodyFields.BODY_ID, ids)
-        if list(memoryview(ids.int_buf()).cast("P"))[:N_JOINTS] != [b.id for b in self.links]:
-            raise RuntimeError("Chipmunk no longer lists bodies in the order added: fix _read_links")
+        self._arbiters = cp.ArbiterRows(space)
+        self._collect_arbiters = self._arbiters.collector()
+        self._bodies = cp.BodyStates(space, N_JOINTS)
         self._tool_body_id = self.links[2].id
         self.set_state(q0, np.zeros(N_JOINTS))
         self._tau = np.zeros(N_JOINTS)
@@ -223,14 +181,14 @@ class Plant:
                 motor = pymunk.SimpleMotor(child, parent, 0.0)
                 motor.max_force = friction.coulomb_nm[i]
                 space.add(motor)
-                self._coulomb.append((i, ffi.cast("double *", motor._constraint)))
+                self._coulomb.append((i, cp.motor_words(motor)))
 
     def _add_shape(self, shape: pymunk.Shape) -> None:
         """Chipmunk numbers shapes from a process-wide counter and orders contacts by those numbers,
         so a trial would depend on what its process ran before: number them per plant, before they
         enter the space (renumbering an indexed shape corrupts the index)."""
         self._shape_count += 1
-        lib.cpShapeSetHashID(shape._shape, self._shape_count)
+        cp.set_shape_hash_id(shape, self._shape_count)
         self.space.add(shape)
 
     def _tool_collision_shapes(self) -> list[pymunk.Shape]:
@@ -304,34 +262,31 @@ class Plant:
         """Each link's (y, z, angle, vy, vz, omega), link after link, from one call into Chipmunk
         (Pymunk's body properties cost ~0.5 us each). (y, z) is the link's origin, its proximal
         joint; (vy, vz) is its centre of gravity's velocity."""
-        floats = self._body_buf._float_arr
-        floats.num = 0
-        lib.cpSpaceEachBody(self.space._space, self._body_iterator, self._body_data)
-        return ffi.unpack(floats.arr, _LINK_FLOATS)
+        return self._bodies.read()
 
     def _tool_motion_of(self, links: list[float]) -> tuple[float, float, float]:
         """(vy, vz) of the tool's centre of mass and link 3's angular rate, from ``_read_links``."""
-        angle, vy, vz, omega = links[14], links[15], links[16], links[17]
+        angle, vy, vz, omega = links[_A3], links[_VY3], links[_VZ3], links[_W3]
         r = self._tool_com_from_cog_m
         return vy - omega * r * math.sin(angle), vz + omega * r * math.cos(angle), omega
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         links = self._read_links()
-        a1, a2, a3, w1, w2, w3 = links[2], links[8], links[14], links[5], links[11], links[17]
+        a1, a2, a3, w1, w2, w3 = links[_A1], links[_A2], links[_A3], links[_W1], links[_W2], links[_W3]
         return np.array([a1, a2 - a1, a3 - a2]), np.array([w1, w2 - w1, w3 - w2])
 
     def joint_points(self) -> list[tuple[float, float]]:
         """(Y, Z) of the base, joint 2, joint 3, the flange and the TCP: the arm as a polyline."""
         links = self._read_links()
-        y3, z3, a3 = links[12], links[13], links[14]
+        y3, z3, a3 = links[_Y3], links[_Z3], links[_A3]
         c, s = math.cos(a3), math.sin(a3)
         flange, reach = self._flange_local[0], self._tcp_local[0]
-        return [tuple(self.arm.base_yz_m), (links[6], links[7]), (y3, z3),
+        return [tuple(self.arm.base_yz_m), (links[_Y2], links[_Z2]), (y3, z3),
                 (y3 + flange * c, z3 + flange * s), (y3 + reach * c, z3 + reach * s)]
 
     def tcp_pose(self) -> np.ndarray:
         links = self._read_links()
-        y3, z3, a3 = links[12], links[13], links[14]
+        y3, z3, a3 = links[_Y3], links[_Z3], links[_A3]
         reach = self._tcp_local[0]
         return np.array([y3 + reach * math.cos(a3), z3 + reach * math.sin(a3), a3])
 
@@ -370,7 +325,7 @@ class Plant:
             brake = pymunk.SimpleMotor(self.links[i], parent, 0.0)
             brake.max_force = self.arm.brake_nm[i]
             self.space.add(brake)
-            self._brakes.append((i, brake, ffi.cast("double *", brake._constraint)))
+            self._brakes.append((i, brake, cp.motor_words(brake)))
 
     def step(self, tau: np.ndarray, external_wrench: np.ndarray | None = None) -> PlantState:
         """Apply joint torques ``tau`` (N m, clipped to the actuator limits) for one tick, and
@@ -386,17 +341,16 @@ class Plant:
         if not math.isfinite(tau[0] + tau[1] + tau[2]):
             raise FloatingPointError(f"non-finite joint torque commanded: {tau!r}")
         q = self._q
-        set_rest = lib.cpDampedRotarySpringSetRestAngle  # pymunk's property setter costs ~1 us each
+        set_rest = cp.set_rest_angle  # pymunk's property setter costs ~1 us each
         for i, actuator in enumerate(self._actuators):
             set_rest(actuator, q[i] + tau[i] / _ACTUATOR_STIFFNESS)
         self._tau = np.array(tau)  # as applied, after saturation
         link3 = self.links[2]
         # Chipmunk's step directly: Pymunk's Space.step only adds bookkeeping for objects added or
         # removed during a step, which the plant never does.
-        h, raw_space, buf = self._h, self.space._space, self._arbiter_buf
-        step, each_arbiter, iterator, data = lib.cpSpaceStep, lib.cpSpaceEachCachedArbiter, self._batch_iterator, self._batch_data
-        buf.clear()
-        arbiter_ints = buf._int_arr
+        h, raw_space, arbiters, step = self._h, self.space._space, self._arbiters, cp.step
+        arbiters.clear()
+        collect, count = self._collect_arbiters, arbiters.count
         push = None if external_wrench is None else tuple(float(v) for v in external_wrench)
         last = self.physics.substeps - 1
         for k in range(self.physics.substeps):
@@ -404,9 +358,9 @@ class Plant:
                 link3.apply_force_at_world_point(push[:2], link3.local_to_world(self._tcp_local))
                 link3.torque += push[2]
             if k == last:
-                rows_before_last = arbiter_ints.num // 3
+                rows_before_last = count()
             step(raw_space, h)
-            each_arbiter(raw_space, iterator, data)
+            collect()
         self.t += self.physics.dt
         return self._observe(rows_before_last, push)
 
@@ -421,12 +375,9 @@ class Plant:
         # Plain floats (a tick has ~10 rows, where numpy's per-call overhead costs 5x a loop), summed
         # with math.fsum: Chipmunk lists arbiters in an order set by memory addresses, and only an
         # exactly rounded sum makes a trial independent of the process it runs in.
-        buf = self._arbiter_buf
-        n_floats = buf._float_arr.num
-        if n_floats == 0:
+        if self._arbiters.empty():
             return [0.0, 0.0, 0.0], 0, 0.0
-        rows = zip(_ARBITER_INTS.iter_unpack(ffi.buffer(buf._int_arr.arr, _WORD * buf._int_arr.num)),
-                   _ARBITER_FLOATS.iter_unpack(ffi.buffer(buf._float_arr.arr, 8 * n_floats)))
+        rows = self._arbiters.rows()  # in the order of cp.ARBITER_WORDS and cp.ARBITER_FLOATS
         tool = self._tool_body_id
         j_y, j_z, torque = [], [], []  # torque about the world origin
         last_y, last_z, last_torque = [], [], []
@@ -465,24 +416,8 @@ class Plant:
     def _last_substep_moment(self, tcp: tuple[float, float]) -> float:
         """The last substep's contact impulse moment about the TCP from each contact point's own
         impulse (Chipmunk's jnAcc, jtAcc), which Pymunk's API does not expose."""
-        link3_ptr = self.links[2]._body
-        moment = 0.0
-
-        def visit(arbiter: pymunk.Arbiter) -> None:
-            nonlocal moment
-            raw = arbiter._arbiter
-            sign = 1.0 if raw.body_b == link3_ptr else -1.0  # Chipmunk's contact impulse acts on b
-            n = raw.n
-            points = arbiter.contact_point_set.points
-            for k in range(raw.count):
-                contact = raw.contacts[k]
-                jy = sign * (n.x * contact.jnAcc - n.y * contact.jtAcc)
-                jz = sign * (n.y * contact.jnAcc + n.x * contact.jtAcc)
-                p = (points[k].point_a + points[k].point_b) / 2
-                moment += (p.x - tcp[0]) * jz - (p.y - tcp[1]) * jy
-
-        self.links[2].each_arbiter(visit)
-        return moment
+        return math.fsum((py - tcp[0]) * jz - (pz - tcp[1]) * jy
+                         for py, pz, jy, jz in cp.contact_point_impulses(self.links[2]))
 
     def _wrist_wrench(self, contact: list[float], cos: float, sin: float,
                       before: tuple[float, float, float], after: tuple[float, float, float]
@@ -508,21 +443,21 @@ class Plant:
         impulse over the substep, plus the viscous term, plus the brake's once engaged."""
         tau_f = [0.0, 0.0, 0.0]
         for i, words in self._coulomb:
-            tau_f[i] = -words[_MOTOR_JACC_WORD] / self._h  # the motor's impulse on its first body, the child link
+            tau_f[i] = -words[_IMPULSE] / self._h  # cp.motor_impulse: on its first body, the child link
         for i, _, words in self._brakes or ():
-            tau_f[i] -= words[_MOTOR_JACC_WORD] / self._h
+            tau_f[i] -= words[_IMPULSE] / self._h
         for i, damping in self._viscous:
             tau_f[i] -= damping * qd[i]
         return np.array(tau_f)
 
     def _observe(self, rows_before_last: int, push: tuple[float, float, float] | None) -> PlantState:
         links = self._read_links()
-        a1, a2, a3, w1, w2, w3 = links[2], links[8], links[14], links[5], links[11], links[17]
+        a1, a2, a3, w1, w2, w3 = links[_A1], links[_A2], links[_A3], links[_W1], links[_W2], links[_W3]
         self._q = q = [a1, a2 - a1, a3 - a2]
         qd = [w1, w2 - w1, w3 - w2]
         cos, sin = math.cos(a3), math.sin(a3)
         reach = self._tcp_local[0]
-        tcp = (links[12] + reach * cos, links[13] + reach * sin)
+        tcp = (links[_Y3] + reach * cos, links[_Z3] + reach * sin)
         contact, count, depth = self._contacts(rows_before_last, tcp)
         if push is not None:
             contact = [c + p for c, p in zip(contact, push)]

@@ -268,3 +268,14 @@ def test_a_line_contact_carries_the_moment_that_presses_it():
         state = plant.step(d.G + d.J.T @ push - 2.0 * qd)
     assert state.n_contacts == 2 and np.abs(state.qd).max() < 1e-6
     np.testing.assert_allclose(state.contact_wrench, -push, atol=2e-3)
+
+
+def test_another_pymunk_is_refused_naming_both_versions():
+    """sim2d reads Chipmunk's structs: with any other Pymunk it must not start at all."""
+    import subprocess
+    import sys
+
+    code = "import pymunk; pymunk.version = '7.4.0'; import sim2d.chipmunk"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.returncode != 0
+    assert "through Pymunk 7.3.1's cffi and found Pymunk 7.4.0: install pymunk==7.3.1" in result.stderr
