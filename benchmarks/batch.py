@@ -50,7 +50,7 @@ def timed(function) -> float:
 def forcelab_run(spec: Path, out: Path, workers: int) -> float:
     """Wall seconds of one whole ``forcelab run`` command into a fresh ``out``."""
     shutil.rmtree(out, ignore_errors=True)
-    command = [sys.executable, "-m", "trials.cli", "run", str(spec), "--out", str(out), "--workers", str(workers)]
+    command = [sys.executable, "-m", "forcelab", "run", str(spec), "--out", str(out), "--workers", str(workers)]
     return timed(lambda: subprocess.run(command, check=True, capture_output=True))
 
 

@@ -9,14 +9,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-ROOMS = ("contract", "sim2d", "controllers", "trials", "analysis")
+ROOMS = ("contract", "sim2d", "controllers", "trials", "analysis", "forcelab")
 # what each room may import of the others, and which third-party packages it may not
 ALLOWED = {
     "contract": set(),
     "sim2d": {"contract"},
     "controllers": {"contract"},
-    "trials": {"contract", "sim2d", "controllers", "analysis"},
+    "trials": {"contract", "sim2d", "controllers"},
     "analysis": {"contract"},
+    "forcelab": {"contract", "controllers", "trials", "analysis"},  # the application: command line, tuning
 }
 FORBIDDEN_THIRD_PARTY = {
     "contract": {"pymunk", "rerun", "numpy"},  # data and schemas, readable by any room
@@ -49,6 +50,17 @@ def test_each_room_imports_only_what_the_architecture_allows(room):
         assert others <= ALLOWED[room], f"{path.relative_to(ROOT)} imports {sorted(others - ALLOWED[room])}"
         banned = found & FORBIDDEN_THIRD_PARTY.get(room, set())
         assert not banned, f"{path.relative_to(ROOT)} imports {sorted(banned)}"
+
+
+def test_parsing_and_expanding_a_spec_needs_neither_the_simulator_nor_numpy():
+    import subprocess
+    import sys
+
+    code = ("import sys; from trials.spec import load; assert len(load('paper').trials()) == 64; "
+            "print(sorted({'pymunk', 'numpy', 'sim2d', 'controllers'} & set(sys.modules)))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "[]"
 
 
 def test_the_checker_sees_imports_inside_functions(tmp_path):

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from trials.batch import run_batch
-from trials.cli import main
+from forcelab.cli import main
 from trials.rundir import RunLock
 from trials.spec import parse
 
@@ -163,7 +163,7 @@ def test_a_read_only_run_directory_is_one_line_exit_2(workspace):
     """Even with every trial done: the run cannot write its index or take its lock there."""
     run = workspace["run"]
     before = snapshot(run)
-    cli = [sys.executable, "-m", "trials.cli", "run", str(workspace["tmp"] / "short.toml"), "--out", str(run),
+    cli = [sys.executable, "-m", "forcelab", "run", str(workspace["tmp"] / "short.toml"), "--out", str(run),
            "--workers", "1"]
     mode = run.stat().st_mode
     if os.geteuid() != 0:

@@ -32,7 +32,7 @@ press_mm = [5.0]
 
 
 def forcelab(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "trials.cli", *args], capture_output=True, text=True, timeout=600)
+    return subprocess.run([sys.executable, "-m", "forcelab", *args], capture_output=True, text=True, timeout=600)
 
 
 def test_run_then_report_on_a_small_grid(tmp_path):

@@ -19,10 +19,10 @@ import pytest
 
 from analysis.logs import read_trial
 from trials.batch import run_batch
-from trials.cli import _parser, main
+from forcelab.cli import _parser, main
 from trials.rundir import read_index, trial_is_complete, trial_paths, write_index
 from trials.spec import parse
-from trials.viewer import _listening
+from forcelab.viewer import _listening
 
 PLATE = """
 [defaults]
@@ -42,7 +42,7 @@ def plate_spec(tilts=(1.0, 3.0), hold=0.1) -> str:
 
 
 def cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "trials.cli", *args]
+    return [sys.executable, "-m", "forcelab", *args]
 
 
 def wait_for(condition, timeout_s: float, what: str) -> None:

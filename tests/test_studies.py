@@ -65,7 +65,7 @@ def test_scaled_multiplies_seeds_and_round_trips():
 
 
 def test_cli_rejects_bad_scale(tmp_path, capsys):
-    from trials.cli import main
+    from forcelab.cli import main
 
     assert main(["run", "robustness", "--out", str(tmp_path / "r"), "--scale", "0"]) == 2
     assert "--scale" in capsys.readouterr().err

@@ -149,7 +149,7 @@ def test_a_batch_killed_half_way_resumes_to_the_same_result(tmp_path):
     spec_path.write_text(SHORT)
     run_batch(parse(SHORT), tmp_path / "whole", workers=1)
     killed = tmp_path / "killed"
-    command = [sys.executable, "-m", "trials.cli", "run", str(spec_path), "--out", str(killed), "--workers", "1"]
+    command = [sys.executable, "-m", "forcelab", "run", str(spec_path), "--out", str(killed), "--workers", "1"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(read_index(killed) if (killed / "index.parquet").exists() else {}) < 2:
@@ -169,7 +169,7 @@ def test_ctrl_c_stops_the_pool_keeping_only_complete_logs_under_final_names(tmp_
     spec_path = tmp_path / "short.toml"
     spec_path.write_text(SHORT)
     out = tmp_path / "interrupted"
-    command = [sys.executable, "-m", "trials.cli", "run", str(spec_path), "--out", str(out), "--workers", "2"]
+    command = [sys.executable, "-m", "forcelab", "run", str(spec_path), "--out", str(out), "--workers", "2"]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and not (out / "index.parquet").exists():

@@ -9,7 +9,7 @@ import pytest
 from analysis.metrics import compute_metrics
 from trials.batch import run_batch
 from trials.spec import SpecError, parse
-from trials.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, spec_text, tune
+from forcelab.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, spec_text, tune
 
 TINY = Problem("impedance_inner", ("kd_compliant",), clearances_mm=(1.0,), misalignments_mm=(-4.0,),
                speed_mps=0.03, time_limit_s=3.0)

@@ -31,7 +31,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from itertools import repeat
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import Any, BinaryIO
 
 import mcap.writer as mcap_writer
 import numpy as np
@@ -44,8 +44,7 @@ from mcap.writer import __version__ as MCAP_VERSION
 from contract import topics as tp
 from contract.vocabulary import ARM_EVERY_TICKS
 
-if TYPE_CHECKING:
-    from .recorder import TickBlock
+from .ticks import TickBlock
 
 _MESSAGE_OPCODE = 0x05
 _MESSAGE_INDEX_OPCODE = 0x07

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields
 
+from contract.vocabulary import CONTROLLER_IDS
+
 SCENES = ("peg", "plate")
 
 
@@ -70,10 +72,8 @@ class TrialParams:
                 raise ValueError(f"spec field {f.name} must be a {expected.__name__}, got {value!r}")
             if expected is float and not math.isfinite(value):
                 raise ValueError(f"spec field {f.name} must be finite, got {value!r}")
-        from controllers import CONTROLLERS  # here, so that the command line starts without numpy
-
-        if self.controller not in CONTROLLERS:
-            raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLERS)}, got {self.controller!r}")
+        if self.controller not in CONTROLLER_IDS:
+            raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLER_IDS)}, got {self.controller!r}")
         if self.scene not in SCENES:
             raise ValueError(f"spec field scene must be one of {', '.join(SCENES)}, got {self.scene!r}")
         for name in ("approach_mm", "speed_mps", "hold_s", "sensor_lowpass_hz", "model_mass_scale",

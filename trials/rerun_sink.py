@@ -32,14 +32,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-if TYPE_CHECKING:
-    from .recorder import TickBlock
+from .ticks import TickBlock
 
 APPLICATION_ID = "forcelab"
 TIMELINE = "sim_time"

@@ -26,11 +26,10 @@ from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
-from controllers import CONTROLLERS
+from contract.vocabulary import CONTROLLER_IDS as CONTROLLERS
 
 from .errors import BadInput
 from .params import FIELD_NAMES, TrialParams
-from .tasks import build
 
 TOP_LEVEL = ("name", "description", "defaults", "gains", "gain_sets", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
@@ -87,7 +86,10 @@ class Spec:
         return self.gain_sets[gain_set].get(controller, {})
 
     def validate(self) -> list[TrialParams]:
-        """Expand and build every trial once (without running it)."""
+        """Expand and build every trial once (without running it). Building needs the simulator;
+        parsing a spec does not."""
+        from .tasks import build
+
         trials = self.trials()
         for params in trials:
             try:

@@ -21,8 +21,8 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import BadInput
-from .params import FIELD_HELP, TrialParams
+from trials.errors import BadInput
+from trials.params import FIELD_HELP, TrialParams
 
 EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 DEFAULT_VIEWER_PORT = 9876
@@ -119,13 +119,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     if args.executor == "local" and (args.workers or os.cpu_count() or 1) > 1:
-        from . import pool
+        from trials import pool
 
         pool.start_early()  # its imports overlap ours
     from tqdm import tqdm
 
-    from .batch import run_batch
-    from .spec import load
+    from trials.batch import run_batch
+    from trials.spec import load
 
     spec = load(args.spec).scaled(args.scale)
     spec.validate()
@@ -164,10 +164,10 @@ def _run(args) -> int:
 
 
 def _trial(args) -> int:
-    from .batch import check_rundir
-    from .rundir import RunLock
-    from .runner import run_trial
-    from .tasks import build
+    from trials.batch import check_rundir
+    from trials.rundir import RunLock
+    from trials.runner import run_trial
+    from trials.tasks import build
 
     fields = {k: v for k, v in vars(args).items() if k in TrialParams.__dataclass_fields__ and v is not None}
     try:
@@ -188,7 +188,8 @@ def _trial(args) -> int:
 def _tune(args) -> int:
     import tempfile
 
-    from .batch import check_rundir
+    from trials.batch import check_rundir
+
     from .tune import Problem, check, fragment, tune
 
     if args.maxiter < 0:
@@ -212,7 +213,7 @@ def _tune(args) -> int:
     text = fragment(problem, result)
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        from .rundir import write_atomically
+        from contract.files import write_atomically
 
         write_atomically(args.out, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     except OSError as error:

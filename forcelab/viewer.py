@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 
-from .errors import BadInput
+from trials.errors import BadInput
 
 VIEWER_START_S = 5.0  # a native viewer listens well within this, or has failed
 VIEWER_SETTLE_S = 1.0  # a viewer without a display listens for a moment before it exits

@@ -29,8 +29,8 @@ import numpy as np
 
 from controllers import CONTROLLERS, default_gains
 
-from .batch import run_batch
-from .spec import SpecError, dumps, parse
+from trials.batch import run_batch
+from trials.spec import SpecError, dumps, parse
 
 TUNABLE = {
     "joint_pd": ("kp", "kv"),
