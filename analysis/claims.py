@@ -1,5 +1,8 @@
 """The paper's claims, each tested against the metrics table by a stated rule.
 
+(Longer than most modules: one test function per claim beside its rule and the claims table, so
+that what the report says of the paper can be read, and checked, in one place.)
+
 ``claims_table(metrics)`` returns one row per claim of ``CLAIMS``: the claim in words, where the
 paper makes it, the metric(s) that test it, the paper's value (where it gives one), the measured
 value, the verdict and the rule that produced it, a note (for example that a scene parameter was

@@ -1,203 +1,49 @@
 """The run report: ``RUNDIR/report/index.html`` and ``report.md``, figures beside them as PNG.
 
-``write_report(rundir)`` lays the report out once, as a list of blocks (headings, paragraphs,
-tables, figures, preformatted text, collapsible sections), and renders it twice: to HTML (one
-self-contained file with inline CSS; the figures are PNG files in the same folder, referenced by
-relative name, so the folder opens offline) and to Markdown. Contents: the claims table, the
+``write_report(rundir)`` lays the report out once as blocks (``document.py``) and renders it to
+HTML and Markdown. Contents: the claims table, the study sections of a run beyond the paper's
+single path (``study_report.py``), the
 figures in the style of the paper's Figs. 1-5 for a representative condition (peg at the
 clearance nearest 0.5 mm, plate at the tilt nearest 3 deg) and the cross-trial figures, the
 metric tables (controllers x clearances / tilts), every trial's metrics, the metric definitions
-(from ``analysis.metrics.METRICS``), what is missing, and the run's provenance.
+(from ``analysis.registry.METRICS``), what is missing, and the run's provenance.
 
 ``main(rundir)`` is the ``forcelab report RUNDIR`` command: metrics, report, a short summary;
-returns 0, or prints ``forcelab report: <reason>`` to stderr and returns 2 for a run directory
-that is missing or holds nothing to analyse.
+returns 0 (1 when logs are missing), or prints ``forcelab report: <reason>`` to stderr and returns 2
+for a run directory that is missing or holds nothing to analyse.
 """
 
 from __future__ import annotations
 
-import html
-import os
 import sys
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import orjson
 import polars as pl
 
 from contract.files import read_parquet, write_atomically
 
-from . import figures, studies, study_figures
+from . import figures, studies
 from .claims import VERDICT_RULES, claims_table
 from .logs import LogError, TrialLog, read_trial
-from .selection import nominal, ordered
-from .metrics import DESIGN_COLUMNS, METRICS, TOPICS, RunDirError, _code_hash, compute_metrics, scan_rundir
+from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
+                       render_markdown, table)
+from .selection import REPRESENTATIVE_CLEARANCE_MM, REPRESENTATIVE_TILT_DEG, nominal, ordered
+from .study_report import study_blocks
+from .metrics import DESIGN_COLUMNS, TOPICS
+from .pipeline import HASHED_FILES, RunDirError, _code_hash, compute_metrics, scan_rundir
+from .registry import METRICS
 
-REPRESENTATIVE_CLEARANCE_MM = 0.5
-REPRESENTATIVE_TILT_DEG = 3.0
 PEG_TABLES = ("success", "contact_onset_s", "insertion_time_s", "peak_contact_force_n",
               "reference_shift_z_m", "switch_transient_n", "steady_force_error_n",
               "max_penetration_m", "tracking_rmse_m", "contact_losses")
 PLATE_TABLES = ("success", "contact_onset_s", "peak_contact_force_n", "switch_transient_n",
                 "steady_force_error_n", "alignment_time_s", "final_tilt_deg", "max_penetration_m",
                 "tracking_rmse_m", "contact_losses")
-
-
-# --- the document model ------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Cell:
-    text: str
-    css: str = ""
-
-
-@dataclass(frozen=True)
-class Block:
-    kind: str  # h1 h2 h3 p table img pre details
-    text: str = ""
-    headers: tuple[str, ...] = ()
-    rows: tuple[tuple[Cell, ...], ...] = ()
-    children: tuple[Block, ...] = ()
-
-
-def h(level: int, text: str) -> Block:
-    return Block(f"h{level}", text)
-
-
-def p(text: str) -> Block:
-    return Block("p", text)
-
-
-def table(headers: Iterable[str], rows: Iterable[Iterable[Any]]) -> Block:
-    cells = tuple(tuple(c if isinstance(c, Cell) else Cell(str(c)) for c in row) for row in rows)
-    return Block("table", headers=tuple(headers), rows=cells)
-
-
-def img(path: Path, caption: str) -> Block:
-    return Block("img", text=caption, headers=(path.name,))
-
-
-def pre(text: str) -> Block:
-    return Block("pre", text)
-
-
-def details(summary: str, children: Iterable[Block]) -> Block:
-    return Block("details", summary, children=tuple(children))
-
-
-CSS = """
-body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1400px; padding: 0 1em;
-       color: #222; line-height: 1.4; }
-table { border-collapse: collapse; margin: 0.6em 0 1.2em; font-size: 0.85em; }
-th, td { border: 1px solid #ccc; padding: 3px 7px; vertical-align: top; text-align: left;
-         white-space: pre-line; }
-th { background: #f0f0f0; }
-td.num { text-align: right; font-variant-numeric: tabular-nums; }
-td.reproduced { background: #d9f2d9; } td.partly { background: #fff3c4; }
-td.not-reproduced { background: #f8d0d0; } td.not-tested { background: #e8e8e8; }
-td.bad { color: #a00; }
-img { max-width: 100%; border: 1px solid #ddd; }
-figure { margin: 1em 0 2em; } figcaption { font-size: 0.9em; color: #555; }
-pre { background: #f6f6f6; padding: 0.8em; overflow-x: auto; font-size: 0.8em; }
-details { margin: 0.4em 0; } summary { cursor: pointer; }
-"""
-
-
-def render_html(title: str, blocks: list[Block]) -> str:
-    out = [f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-           f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>"]
-    out += [_html(block) for block in blocks]
-    out.append("</body></html>\n")
-    return "\n".join(out)
-
-
-def _html(block: Block) -> str:
-    e = html.escape
-    if block.kind in ("h1", "h2", "h3"):
-        anchor = "".join(ch if ch.isalnum() else "-" for ch in block.text.lower())
-        return f"<{block.kind} id=\"{anchor}\">{e(block.text)}</{block.kind}>"
-    if block.kind == "p":
-        return f"<p>{e(block.text)}</p>"
-    if block.kind == "pre":
-        return f"<pre>{e(block.text)}</pre>"
-    if block.kind == "img":
-        return (f"<figure><img src=\"{e(block.headers[0])}\" alt=\"{e(block.text)}\">"
-                f"<figcaption>{e(block.text)}</figcaption></figure>")
-    if block.kind == "table":
-        head = "".join(f"<th>{e(x)}</th>" for x in block.headers)
-        body = "".join("<tr>" + "".join(
-            f"<td class=\"{c.css}\">{e(c.text)}</td>" if c.css else f"<td>{e(c.text)}</td>"
-            for c in row) + "</tr>" for row in block.rows)
-        return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-    if block.kind == "details":
-        inner = "\n".join(_html(b) for b in block.children)
-        return f"<details><summary>{e(block.text)}</summary>{inner}</details>"
-    raise ValueError(f"unknown block {block.kind!r}")
-
-
-def render_markdown(blocks: list[Block]) -> str:
-    return "\n\n".join(_md(block) for block in blocks) + "\n"
-
-
-def _md_cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", "<br>")
-
-
-def _md(block: Block) -> str:
-    if block.kind in ("h1", "h2", "h3"):
-        return "#" * int(block.kind[1]) + " " + block.text
-    if block.kind == "p":
-        return block.text
-    if block.kind == "pre":
-        return "```\n" + block.text.rstrip("\n") + "\n```"
-    if block.kind == "img":
-        return f"![{block.text}]({block.headers[0]})\n\n*{block.text}*"
-    if block.kind == "table":
-        lines = ["| " + " | ".join(_md_cell(x) for x in block.headers) + " |",
-                 "|" + "---|" * len(block.headers)]
-        lines += ["| " + " | ".join(_md_cell(c.text) for c in row) + " |" for row in block.rows]
-        return "\n".join(lines)
-    if block.kind == "details":
-        return f"**{block.text}**\n\n" + "\n\n".join(_md(b) for b in block.children)
-    raise ValueError(f"unknown block {block.kind!r}")
-
-
-# --- formatting values ---------------------------------------------------------------------------
-
-def display_unit(name: str) -> str:
-    """The unit a table prints a metric in (lengths in mm)."""
-    if name.endswith("_m"):
-        return "mm"
-    unit = METRICS[name].unit if name in METRICS else ""
-    return unit
-
-
-def fmt(name: str, value: Any) -> str:
-    if value is None or (isinstance(value, float) and not np.isfinite(value)):
-        return "—"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, float):
-        if name.endswith("_m"):
-            return f"{value * 1e3:.3g}"
-        if name.endswith("_s"):
-            return f"{value:.3f}"
-        return f"{value:.3g}"
-    return str(value)
-
-
-def _num(name: str, value: Any) -> Cell:
-    css = "num"
-    if name == "success" and value is False:
-        css = "num bad"
-    return Cell(fmt(name, value), css)
 
 
 # --- choosing what to show -------------------------------------------------------------------------
@@ -274,7 +120,7 @@ def _aggregate(name: str, series: pl.Series) -> Cell:
     if series.len() == 0:
         return Cell("", "num")
     if series.len() == 1:
-        return _num(name, series[0])
+        return num_cell(name, series[0])
     if values.len() == 0:
         return Cell("—", "num")
     if series.dtype == pl.Boolean:
@@ -370,7 +216,7 @@ def provenance_blocks(rundir: Path, metrics: pl.DataFrame) -> list[Block]:
         blocks += [h(3, "Software (from the logs' metadata)"), table(("versions", "trials"), rows)]
     seeds = sorted(set(metrics["seed"].drop_nulls().to_list()))
     blocks.append(p(f"Seeds: {', '.join(map(str, seeds)) or 'none recorded'}. Analysis code "
-                    f"(analysis/metrics.py + logs.py) hash {_code_hash()}."))
+                    f"({' + '.join(HASHED_FILES)}) hash {_code_hash()}."))
     index = rundir / "index.parquet"
     if index.exists():
         try:
@@ -397,7 +243,7 @@ def trials_table(metrics: pl.DataFrame) -> Block:
         {c: i for i, c in enumerate(order)}, default=len(order), return_dtype=pl.Int64)
         .alias("_order")).sort("scene", "_order", "clearance_mm", "tilt_deg", "seed",
                                nulls_last=True)
-    rows = [[_num(c, row[c]) if c not in ("trial_id", "controller", "scene", "status")
+    rows = [[num_cell(c, row[c]) if c not in ("trial_id", "controller", "scene", "status")
              else Cell(str(row[c])) for c in DESIGN_COLUMNS]
             for row in frame.iter_rows(named=True)]
     return table(headers, rows)
@@ -432,115 +278,6 @@ def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block
         path = draw(metrics, out / name)
         if path is not None:
             blocks.append(img(path, caption))
-    return blocks
-
-
-def _interval(row: dict, name: str) -> str:
-    median = row[f"{name}_median"]
-    if median is None:
-        return "—"
-    coverage = row[f"{name}_coverage"]
-    mark = "" if coverage is None or coverage >= studies.LEVEL else f" ({coverage:.0%})"
-    return (f"{fmt(name, median)} [{fmt(name, row[f'{name}_lo'])}, {fmt(name, row[f'{name}_hi'])}]"
-            f"{mark} n={row[f'{name}_n']}")
-
-
-def _condition_label(row: dict, columns: list[str]) -> str:
-    parts = []
-    for c in columns:
-        value = row.get(c)
-        if value is None:
-            continue
-        text, unit = studies.AXIS_TEXT.get(c, (c.replace("_deg", "").replace("_", " "), "deg" if c.endswith("_deg") else ""))
-        parts.append(f"{text} {studies._fmt_value(c, value)}" + (" deg" if c == "tilt_deg" else ""))
-    return ", ".join(parts)
-
-
-def gain_set_blocks(frame: pl.DataFrame) -> list[Block]:
-    """Each controller's gain sets side by side (e.g. the paper's defaults against ``forcelab
-    tune``'s): the overrides each set applies, and what they give over every condition of the run."""
-    aggregated = studies.aggregate(frame, by=("gain_set",))
-    overrides = {(r["controller"], r["gain_set"]): r["gains"] for r in frame.select("controller", "gain_set", "gains").unique().to_dicts()}
-    rows = []
-    for r in aggregated.to_dicts():
-        gains = overrides.get((r["controller"], r["gain_set"])) or "{}"
-        rows.append([r["controller"], r["gain_set"], "defaults" if gains == "{}" else gains,
-                     f"{r['successes']}/{r['n']}", _rounded(r["peak_contact_force_n_median"], 1),
-                     _rounded(r["insertion_time_s_median"], 2)])
-    return [h(3, "Gain sets side by side"),
-            p("Per controller and gain set, over every condition of this run: the gain overrides the set "
-              "applies (gains not named keep controllers/gains.py's defaults), successes, median peak "
-              "contact force (N) and median insertion time (s)."),
-            table(["controller", "gain set", "gain overrides", "successes", "peak force", "insertion time"], rows)]
-
-
-def _rounded(value, digits: int) -> str:
-    return "—" if value is None else f"{value:.{digits}f}"
-
-
-def study_blocks(out: Path, metrics: pl.DataFrame) -> list[Block]:
-    """The study sections (a run with several seeds or a varied study axis): the computed
-    findings, success-rate heat maps, sensitivity curves and the ranking per condition."""
-    frame = metrics.filter(pl.col("success").is_not_null())
-    varying = studies.varying_axes(frame)
-    seeds = studies.max_seeds(frame)
-    nominal = studies.nominal_values(frame)
-    blocks = [p(f"This run varies {', '.join(varying) or 'no parameter'} with up to {seeds} seed(s) "
-                "per controller and condition (a seed changes only the sensor noise). Success rates "
-                "are k/n with a Wilson 95 % interval; medians are given with the distribution-free "
-                "order-statistic interval (its coverage is printed where fewer than 6 values make "
-                f"95 % impossible). Nominal values (the most frequent in the run): "
-                + (", ".join(f"{k} {studies._fmt_value(k, v)}" for k, v in nominal.items()) or "none")
-                + ". Defined in analysis/studies.py.")]
-    if "gain_set" in varying:
-        blocks += gain_set_blocks(frame)
-    blocks.append(h(3, "Beyond the paper (computed from this run)"))
-    sentences = studies.findings(frame)
-    blocks += [p(s) for s in sentences] or [p("No peg trials to compare.")]
-    peg = frame.filter(pl.col("scene") == "peg")
-    heat_drawn = False
-    if "misalignment_mm" in varying and peg.height:
-        heat = studies.aggregate(studies.at_nominal(peg, ("misalignment_mm",)),
-                                 by=("clearance_mm", "misalignment_mm"))
-        path = study_figures.success_heatmaps(heat, out / "fig_study_success.png")
-        if path is not None:
-            heat_drawn = True
-            blocks += [h(3, "Success rate: misalignment x clearance"),
-                       img(path, "Success rate per controller over lateral misalignment x clearance "
-                                 "(peg; other study axes at their nominal values); each cell k/n "
-                                 "[Wilson 95 % interval].")]
-    swept = [a for a in varying if a in studies.STUDY_AXES and not (heat_drawn and a == "misalignment_mm")]
-    if swept and peg.height:
-        curves = {}
-        for axis in swept:
-            part = studies.at_nominal(peg, (axis,))
-            if "clearance_mm" in varying:
-                values = sorted(set(part["clearance_mm"].drop_nulls().to_list()))
-                part = part.filter(pl.col("clearance_mm") == min(
-                    values, key=lambda c: (abs(c - REPRESENTATIVE_CLEARANCE_MM), c)))
-            curves[axis] = studies.aggregate(part, by=(axis,))
-        path = study_figures.sensitivity_curves(curves, out / "fig_study_sensitivity.png")
-        if path is not None:
-            blocks += [h(3, "Sensitivity curves"),
-                       img(path, "Median peak contact force and insertion time (with order-statistic "
-                                 "intervals) against each swept parameter, the others at their "
-                                 "nominal values (peg).")]
-    ranked = studies.rank(studies.aggregate(frame))
-    shown = [c for c in studies.CONDITION_COLUMNS if c in ranked.columns and (c == "scene" or c in varying)]
-    rows = []
-    for r in ranked.iter_rows(named=True):
-        rate = "—" if r["success_rate"] is None else (
-            f"{r['successes']}/{r['n']} [{r['success_lo']:.2f}, {r['success_hi']:.2f}]")
-        rows.append([_condition_label(r, shown), str(r["rank"]), r["controller"], Cell(rate, "num"),
-                     Cell(_interval(r, "peak_contact_force_n"), "num"),
-                     Cell(_interval(r, "insertion_time_s"), "num")])
-    n_conditions = ranked.select(shown).unique().height if ranked.height else 0
-    blocks += [h(3, "Ranking of the controllers per condition"),
-               p(f"Rule: {studies.RANKING_RULE}. {n_conditions} conditions."),
-               details(f"the ranking table ({len(rows)} rows)", [table(
-                   ("condition", "rank", "controller", "success k/n [95 %]",
-                    "peak_contact_force_n median [interval] (N)",
-                    "insertion_time_s median [interval] (s)"), rows)])]
     return blocks
 
 

@@ -6,6 +6,10 @@ import polars as pl
 
 from contract.vocabulary import CONTROLLER_IDS
 
+# the conditions the time-series figures show, nearest the paper's example (section 3.2.2, Fig. 4)
+REPRESENTATIVE_CLEARANCE_MM = 0.5
+REPRESENTATIVE_TILT_DEG = 3.0
+
 
 def ordered(controllers: list[str]) -> list[str]:
     """Controllers in the contract's order, unknown ones after, alphabetically."""

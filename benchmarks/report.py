@@ -24,7 +24,8 @@ from pathlib import Path
 
 started = time.perf_counter()
 from analysis.logs import read_trial  # noqa: E402
-from analysis.metrics import TOPICS, compute_metrics, scan_rundir  # noqa: E402
+from analysis.metrics import TOPICS  # noqa: E402
+from analysis.pipeline import compute_metrics, scan_rundir  # noqa: E402
 from analysis.report import write_report  # noqa: E402
 
 import_s = time.perf_counter() - started

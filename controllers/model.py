@@ -1,5 +1,9 @@
 """The controllers' analytic rigid-body model of the planar 3-link arm.
 
+(Longer than most modules: kinematics, Jacobian and its derivative, M, V and G in closed form, and
+their fast list-based twins for the control tick, kept together so that each can be checked against
+the other.)
+
 A controller carries its own *believed* model of the arm, as a real robot does, so this module is
 built from plain numbers and needs nothing but numpy: it never imports the plant.
 

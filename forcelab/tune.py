@@ -14,7 +14,7 @@ The optimiser: ``scipy.optimize.differential_evolution`` with a fixed seed, ``po
 the default gains (x = 0) as the first member of the initial population (``x0``), so the result
 is never worse than the defaults by the objective. Each candidate is run through
 ``trials.batch.run_batch`` (its trials in parallel) into ``SCRATCH/eval-NNNN`` and read back
-through ``analysis.metrics.compute_metrics``; a candidate seen before is not run again. The
+through ``analysis.pipeline.compute_metrics``; a candidate seen before is not run again. The
 result is written as a spec fragment, a ``[gains.<id>]`` table that ``forcelab run`` accepts.
 """
 
@@ -127,7 +127,7 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
     """Minimise the objective over ``problem``'s gains (see the module docstring)."""
     from scipy.optimize import differential_evolution
 
-    from analysis.metrics import compute_metrics
+    from analysis.pipeline import compute_metrics
 
     check(problem)
     scratch = Path(scratch)

@@ -1,5 +1,8 @@
 """The plant: the paper's arm and its environment in Pymunk, stepped one control tick at a time.
 
+(Longer than most modules: one space and everything that builds, steps and reads it; split, the
+hot path of a tick would run across module boundaries.)
+
 Everything that runs per physics substep runs inside Chipmunk, in C:
 
 - each joint's actuator and viscous friction are one damped rotary spring between adjacent links:

@@ -75,7 +75,7 @@ def test_outcome_records_are_checked():
 def test_the_analysis_meets_a_missing_key_as_an_error_not_a_default(record):
     """The peg's success needs the sensor's range from the record: without it, null with the
     contract's reason (it once fell back to a constant of its own)."""
-    from analysis.metrics import Trial
+    from analysis.trial import Trial
 
     broken = copy.deepcopy(record)
     del broken["sensor"]["range"]

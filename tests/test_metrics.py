@@ -24,8 +24,9 @@ from mcap.writer import Writer
 
 from analysis import claims as C
 from analysis import logs
-from analysis.metrics import (DESIGN_COLUMNS, METRICS, SCHEMA, RunDirError, analyse_trial,
-                              compute_metrics, frame_of)
+from analysis.metrics import DESIGN_COLUMNS, SCHEMA
+from analysis.pipeline import RunDirError, analyse_trial, compute_metrics, frame_of
+from analysis.registry import METRICS
 from analysis.report import main, write_report
 from contract.records import check_trial_record
 from trials.params import TrialParams

@@ -6,7 +6,7 @@ import tomllib
 
 import pytest
 
-from analysis.metrics import compute_metrics
+from analysis.pipeline import compute_metrics
 from trials.batch import run_batch
 from trials.spec import SpecError, parse
 from forcelab.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, spec_text, tune
