@@ -81,7 +81,7 @@ def _time_series(rows: list[dict[str, Any]], logs: dict[str, TrialLog | str], pa
     n = len(rows)
     height = 1.9 * n + 1.1
     fig = Figure(figsize=(4.0 * len(columns), height))
-    # fixed margins (constrained layout costs ~0.3 s per figure row here)
+    # fixed margins: constrained layout costs a fraction of a second per figure row
     fig.subplots_adjust(left=0.06, right=0.99, top=1 - 0.45 / height, bottom=0.75 / height,
                         hspace=0.12, wspace=0.22)
     axes = fig.subplots(n, len(columns), sharex=True, squeeze=False)

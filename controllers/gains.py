@@ -107,11 +107,11 @@ class HybridGains(CommonGains):
     compliance ``force_compliance`` (m/N, rad/(N m)): a_N = C (F_d'' + Kpf (F_d - F) + Kdf (F_d' - F'))
     - Kvf X'. The last term (``kvf``, 1/s per axis) is active damping in the force subspace, which
     eq. 15 leaves to the contact (it vanishes at rest, so the equilibrium F = F_d is unchanged). An
-    axis regulated to F_d = 0 out of contact (the peg's Z) has nothing else holding it: measured on
-    the peg task with joint friction, stiction breaks the computed-torque decoupling, the free axis
-    is driven by the position loops, and at 10 /s the arm ran away to torque saturation; 120 /s
-    contains it. A push axis (the plate's Y) is driven by F_d onto the surface, which then holds
-    it; 10 /s there leaves the approach the law's own (and so the abrupt switch's effect visible).
+    axis regulated to F_d = 0 out of contact (the peg's Z) has nothing else holding it: with joint
+    friction, stiction breaks the computed-torque decoupling and the position loops drive the free
+    axis, which needs strong damping (120 /s; 10 /s lets it run to torque saturation). A push axis
+    (the plate's Y) is held by the surface F_d drives it onto; light damping (10 /s) there keeps the
+    approach the law's own, so the abrupt switch's effect stays visible.
     The switch (see ``hybrid.py``): ``switch_steps`` levels, one per ``switch_step_m`` of TCP travel
     along the approach axis or per ``switch_step_s``, whichever comes first, from the task's
     switch start or from F_e first exceeding ``contact_threshold_n``."""

@@ -1,7 +1,7 @@
 """The local executor's worker processes and how they start.
 
 Workers fork from a fork server that has imported the trial runner once (rerun, pymunk, numpy:
-~0.45 s here). ``spawn`` would re-import all of that in every worker; a plain ``fork`` of the
+about half a second of imports). ``spawn`` would re-import all of that in every worker; a plain ``fork`` of the
 batch process would copy the threads of polars and tqdm. The server's imports are the batch's
 start-up cost, so ``start_early`` lets the command line start it before its own imports, and the
 two overlap on separate cores.
