@@ -1,48 +1,72 @@
 """controllers: every control law of the paper, plant-agnostic (numpy and the arm model only).
 
-``make_controller(id, model, task, dt, gains=None)`` builds a law by its contract id (DESIGN.md);
-``CONTROLLERS`` lists them. Each law is pure: ``step(state, Sensed, Reference) -> (Command, state)``.
+``LAWS`` is the one registry: per id (the contract's ``CONTROLLER_IDS``, in that order) the law's
+class, its default gains and the gains ``forcelab tune`` searches. ``make_controller(id, model,
+task, dt, gains=None)`` builds one. Each law is pure: ``step(state, Sensed, Reference) -> (Command,
+state)``. Adding a law: its class in a file of its own, one ``Law(...)`` line below, its id in
+``contract.vocabulary.CONTROLLER_IDS`` (docs/architecture.md shows it).
 """
 
 from __future__ import annotations
 
-from contract.vocabulary import CONTROLLER_IDS
+from dataclasses import dataclass
+from typing import Any
 
-from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, SingularJacobian, Task
+from contract.vocabulary import CONTROLLER_IDS, FAULT_CODES
+
+from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, LawOutput, SingularJacobian, Task
 from .gains import HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGains, JointPDGains, with_overrides
 from .hybrid import HybridImpedance, HybridPF, HybridPFAbrupt
 from .impedance import Impedance, ImpedanceInner
 from .joint_space import Implicit, JointPD
 from .model import ArmModel, with_model_error
-from .signals import FAULT_CODES, Command, Reference, Sensed, contact_wrench_from_sensor
+from .signals import Command, Reference, Sensed, contact_wrench_from_sensor
 
-_LAWS = {
-    JointPD.id: (JointPD, JointPDGains()),
-    Implicit.id: (Implicit, ImplicitGains()),
-    Impedance.id: (Impedance, ImpedanceGains()),
-    ImpedanceInner.id: (ImpedanceInner, ImpedanceGains()),
-    HybridPF.id: (HybridPF, HybridPF.default_gains),
-    HybridPFAbrupt.id: (HybridPFAbrupt, HybridPFAbrupt.default_gains),
-    HybridImpedance.id: (HybridImpedance, HybridImpedance.default_gains),
-}
-CONTROLLERS = tuple(_LAWS)
+
+@dataclass(frozen=True)
+class Law:
+    """A registered law: its class, default gains, and the gains tuning searches by default."""
+
+    cls: type[Controller]
+    default_gains: Any
+    tunable: tuple[str, ...]
+
+
+LAWS: dict[str, Law] = {law.cls.id: law for law in (
+    Law(JointPD, JointPDGains(), ("kp", "kv")),
+    Law(Implicit, ImplicitGains(), ("kpx_compliant", "kv")),
+    Law(Impedance, ImpedanceGains(), ("kd_compliant", "md")),
+    Law(ImpedanceInner, ImpedanceGains(), ("kd_compliant", "md")),
+    Law(HybridPF, HybridPF.default_gains, ("kpf", "kvf")),
+    Law(HybridPFAbrupt, HybridPFAbrupt.default_gains, ("kpf", "kvf")),
+    Law(HybridImpedance, HybridImpedance.default_gains, ("bd_force", "md_force")),
+)}
+CONTROLLERS = tuple(LAWS)
 if CONTROLLERS != CONTROLLER_IDS:
     raise RuntimeError(f"the registered laws {CONTROLLERS} are not the contract's {CONTROLLER_IDS}")
+for _law in LAWS.values():
+    if any(not hasattr(_law.default_gains, name) for name in _law.tunable):
+        raise RuntimeError(f"{_law.cls.id}: a tunable gain is not one of its gains: {_law.tunable}")
+
+
+def law(controller_id: str) -> Law:
+    if controller_id not in LAWS:
+        raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller_id!r}")
+    return LAWS[controller_id]
 
 
 def default_gains(controller_id: str):
-    if controller_id not in _LAWS:
-        raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller_id!r}")
-    return _LAWS[controller_id][1]
+    return law(controller_id).default_gains
 
 
 def make_controller(controller_id: str, model: ArmModel, task: Task, dt: float, gains: dict | None = None) -> Controller:
-    resolved = with_overrides(default_gains(controller_id), gains or {})
-    return _LAWS[controller_id][0](model, resolved, task, dt)
+    entry = law(controller_id)
+    return entry.cls(model, with_overrides(entry.default_gains, gains or {}), task, dt)
 
 
 __all__ = [
-    "CONTROLLERS", "FAULT_CODES", "PEG_TASK", "PLATE_TASK", "ArmModel", "Command", "Controller", "ControllerState",
+    "CONTROLLERS", "FAULT_CODES", "LAWS", "PEG_TASK", "PLATE_TASK", "ArmModel", "Command", "Controller",
+    "ControllerState", "Law", "LawOutput", "law",
     "HybridGains", "HybridImpedanceGains", "ImpedanceGains", "ImplicitGains", "JointPDGains",
     "Reference", "Sensed", "SingularJacobian", "Task", "contact_wrench_from_sensor", "default_gains", "make_controller",
     "with_model_error", "with_overrides",

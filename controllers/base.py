@@ -5,21 +5,23 @@ period; all of that is fixed. Each tick is a pure function
 
     (state, Sensed, Reference) -> (Command, new state)
 
-where ``state`` is a small frozen ``ControllerState``: the filtered force, the reference X_r and its
-rate (laws that integrate one), the selection switch's progress and the last torque. Nothing is
+where ``state`` is a small frozen ``ControllerState``: what the pipeline carries (the filtered
+force, the last torque, the last J q') and ``memory``, the law's own state, of a type each law
+defines (an integrated reference, a switch's progress; None for a law that keeps none). Nothing is
 stored on the controller between ticks, so a trial can be replayed, checkpointed or run on another
 machine from its state alone.
 
 The pipeline: reject non-finite inputs and clip wrench readings to the sensor's range (flagged),
 convert the reading to F_e, low-pass it, evaluate the law, saturate the torques at the actuators'
-limits (flagged). A law only implements ``law(...)``.
+limits (flagged). A law implements ``law(memory, ...) -> LawOutput`` and, if it keeps state,
+``initial_memory()``; it is registered once in ``controllers/__init__.py``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -64,15 +66,23 @@ PLATE_TASK = Task(force_axes=(True, False, True))  # section 3.3: Z position, Y 
 
 @dataclass(frozen=True)
 class ControllerState:
-    """What a law carries from one tick to the next; vectors as plain lists of floats."""
+    """What the pipeline carries from one tick to the next, vectors as plain lists of floats, and
+    the law's own ``memory`` (its type is the law's)."""
 
     f_filtered: list | None = None
-    x_r: list | None = None
-    xd_r: list | None = None
-    switch_level: int = 0  # 0 = all position; gains.switch_steps = fully switched
-    switch_origin: tuple[float, float] | None = None  # (t, TCP along the approach axis) at its start
     tau: list | None = None
     x_rate: list | None = None  # J q' at the previous tick, for the tool-inertia estimate
+    memory: Any = None
+
+
+class LawOutput(NamedTuple):
+    """One tick of a law: torques before saturation (N m), the reference it tracks (X_r, or X_d),
+    the diagonal of S over (y, z, theta), and its memory for the next tick. Plain lists."""
+
+    tau: list
+    x_reference: list
+    selection: list
+    memory: Any = None
 
 
 class Ref(NamedTuple):
@@ -150,13 +160,16 @@ class Controller:
         self._range = None if task.sensor_range is None else list(task.sensor_range)
 
     def initial_state(self) -> ControllerState:
-        return ControllerState()
+        return ControllerState(memory=self.initial_memory())
 
-    def law(self, state: ControllerState, t: float, d: Dynamics, q: list, qd: list, x_rate: list,
-            ref: Ref, f_e: list, f_rate: list) -> tuple[list, list, list, tuple | None]:
-        """(tau before saturation, X_r, selection diagonal, memory) for one tick, all plain lists;
-        ``x_rate`` is X' = J q'. ``memory`` is the law's new (x_r, xd_r, switch_level, switch_origin),
-        or None for a law that keeps none; ``step`` builds the next ControllerState from it."""
+    def initial_memory(self) -> Any:
+        """The law's own state before the first tick (None: it keeps none)."""
+        return None
+
+    def law(self, memory: Any, t: float, d: Dynamics, q: list, qd: list, x_rate: list,
+            ref: Ref, f_e: list, f_rate: list) -> LawOutput:
+        """One tick from the law's memory, the time, the model's dynamics at q, q' (``d``), X' = J q'
+        (``x_rate``), the reference and F_e with its rate (filtered)."""
         raise NotImplementedError
 
     def step(self, state: ControllerState, sensed: Sensed, ref: Reference) -> tuple[Command, ControllerState]:
@@ -180,7 +193,7 @@ class Controller:
         f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
         r = Ref(ref.x.tolist(), ref.xd.tolist(), ref.xdd.tolist(), ref.f.tolist(), ref.fd.tolist(), ref.fdd.tolist())
         try:
-            tau, x_r, selection, memory = self.law(state, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)
+            tau, x_r, selection, memory = self.law(state.memory, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)
         except SingularJacobian:
             return self._hold(state, ref, "singular_jacobian", clipped_reading), state
         if not math.isfinite(sum(tau)):
@@ -188,9 +201,7 @@ class Controller:
         m0, m1, m2 = self._tau_max
         t0, t1, t2 = tau
         clipped = [min(max(t0, -m0), m0), min(max(t1, -m1), m1), min(max(t2, -m2), m2)]
-        if memory is None:
-            memory = (state.x_r, state.xd_r, state.switch_level, state.switch_origin)
-        state = ControllerState(f_e, *memory, clipped, x_rate)
+        state = ControllerState(f_e, clipped, x_rate, memory)
         out = np.array((clipped, x_r, selection, f_e))  # one allocation for the four outputs
         saturated = (clipped[0] != t0, clipped[1] != t1, clipped[2] != t2)
         return Command(out[0], out[1], out[2], out[3], saturated, clipped_reading, fault), state

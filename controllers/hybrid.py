@@ -15,26 +15,42 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import NamedTuple
 
-from .base import Controller, ControllerState, Ref, computed_torque
+from .base import Controller, LawOutput, Ref, computed_torque
 from .gains import HybridGains, HybridImpedanceGains
 from .model import Dynamics
 
 
-def switch_progress(state: ControllerState, t: float, x: list, f_e: list, task,
-                    gains: HybridGains) -> tuple[int, tuple[float, float] | None]:
-    """(level, origin): the switch's level in 0..switch_steps and (t, TCP position along the
-    approach axis) when it began."""
-    axis, origin = task.approach_axis, state.switch_origin
+class Switch(NamedTuple):
+    """The selection switch's progress: ``level`` in 0 (all position) .. switch_steps (fully
+    switched), and ``origin``, (t, TCP along the approach axis) when it began (None: not yet)."""
+
+    level: int = 0
+    origin: tuple[float, float] | None = None
+
+
+class SwitchAndReference(NamedTuple):
+    """Hybrid impedance's memory: the switch, and the force subspace's X_r and its rate (None until
+    the switch begins)."""
+
+    switch: Switch = Switch()
+    x_r: list | None = None
+    xd_r: list | None = None
+
+
+def switch_progress(switch: Switch, t: float, x: list, f_e: list, task, gains: HybridGains) -> Switch:
+    """The switch after this tick (see the module docstring)."""
+    axis, origin = task.approach_axis, switch.origin
     if origin is None:
         reached = task.switch_start_m is not None and x[axis] >= task.switch_start_m
         if not reached and math.hypot(f_e[0], f_e[1]) <= gains.contact_threshold_n:
-            return 0, None
+            return Switch()
         origin = (t, x[axis])
     by_position = int((x[axis] - origin[1]) / gains.switch_step_m)
     by_time = int((t - origin[0]) / gains.switch_step_s)
-    level = 1 + max(by_position, by_time, state.switch_level - 1)
-    return min(gains.switch_steps, level), origin
+    level = 1 + max(by_position, by_time, switch.level - 1)
+    return Switch(min(gains.switch_steps, level), origin)
 
 
 def selection_diagonal(level: int, steps: int, force_axes) -> list:
@@ -63,11 +79,11 @@ class _Hybrid(Controller):
         super().__init__(model, gains, task, dt)
         self._kpp, self._kdp = list(gains.kpp), list(gains.kdp)
 
-    def switched_position_law(self, state: ControllerState, t: float, d: Dynamics, x_rate, ref: Ref, f_e):
-        """(level, origin, diag S, a_T): the switch's progress and eq. 14's position acceleration."""
-        level, origin = switch_progress(state, t, d.x, f_e, self.task, self.gains)
-        s = selection_diagonal(level, self.gains.switch_steps, self.task.force_axes)
-        return level, origin, s, position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
+    def switched_position_law(self, switch: Switch, t: float, d: Dynamics, x_rate, ref: Ref, f_e):
+        """(switch, diag S, a_T): the switch's progress and eq. 14's position acceleration."""
+        switch = switch_progress(switch, t, d.x, f_e, self.task, self.gains)
+        s = selection_diagonal(switch.level, self.gains.switch_steps, self.task.force_axes)
+        return switch, s, position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
 
 
 class HybridPF(_Hybrid):
@@ -87,14 +103,17 @@ class HybridPF(_Hybrid):
     id = "hybrid_pf"
     default_gains = HybridGains()
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
+    def initial_memory(self) -> Switch:
+        return Switch()
+
+    def law(self, memory: Switch, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         g = self.gains
-        level, origin, s, a_t = self.switched_position_law(state, t, d, x_rate, ref, f_e)
+        switch, s, a_t = self.switched_position_law(memory, t, d, x_rate, ref, f_e)
         c, kv = g.force_compliance, g.kvf
         a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - kv[i] * x_rate[i]
                for i in range(3)]  # eq. 15
         a = [s[i] * a_t[i] + (1.0 - s[i]) * a_n[i] for i in range(3)]
-        return computed_torque(d, a, f_e), ref.x, s, (None, None, level, origin)
+        return LawOutput(computed_torque(d, a, f_e), ref.x, s, switch)
 
 
 class HybridPFAbrupt(HybridPF):
@@ -118,14 +137,17 @@ class HybridImpedance(_Hybrid):
     id = "hybrid_impedance"
     default_gains = HybridImpedanceGains()
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
+    def initial_memory(self) -> SwitchAndReference:
+        return SwitchAndReference()
+
+    def law(self, memory: SwitchAndReference, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         g = self.gains
-        level, origin, s, a_t = self.switched_position_law(state, t, d, x_rate, ref, f_e)
+        switch, s, a_t = self.switched_position_law(memory.switch, t, d, x_rate, ref, f_e)
         kp, kd = self._kpp, self._kdp
-        if level == 0:
-            return computed_torque(d, a_t, force_subspace(s, f_e)), ref.x, s, None
-        x_r = d.x if state.x_r is None else state.x_r
-        xd_r = x_rate if state.xd_r is None else state.xd_r
+        if switch.level == 0:
+            return LawOutput(computed_torque(d, a_t, force_subspace(s, f_e)), ref.x, s, memory._replace(switch=switch))
+        x_r = d.x if memory.x_r is None else memory.x_r  # X_r starts at the tool's pose
+        xd_r = x_rate if memory.xd_r is None else memory.xd_r
         md, bd, dt = g.md_force, g.bd_force, self.dt
         xdd_r = [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd_r[i]) - (f_e[i] - ref.f[i])) / md[i] for i in range(3)]
         xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
@@ -133,4 +155,4 @@ class HybridImpedance(_Hybrid):
         a = [s[i] * a_t[i] + (1.0 - s[i]) * (xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]))
              for i in range(3)]
         x_logged = [x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
-        return computed_torque(d, a, force_subspace(s, f_e)), x_logged, s, (x_r, xd_r, level, origin)
+        return LawOutput(computed_torque(d, a, force_subspace(s, f_e)), x_logged, s, SwitchAndReference(switch, x_r, xd_r))

@@ -4,7 +4,9 @@ inner position loop so that joint friction is fought by feedback instead of by t
 
 from __future__ import annotations
 
-from .base import Controller, ControllerState, Ref, computed_torque, per_axis
+from typing import NamedTuple
+
+from .base import Controller, LawOutput, Ref, computed_torque, per_axis
 from .gains import ImpedanceGains, critical
 from .model import Dynamics
 
@@ -13,6 +15,13 @@ def target_acceleration(ref: Ref, x, xd, f_e, md, bd, kd) -> list:
     """The acceleration that realises eq. 8, Md (Xd'' - X'') + Bd (Xd' - X') + Kd (Xd - X) = F_e,
     solved for X'' (per axis: the impedance matrices are diagonal)."""
     return [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd[i]) + kd[i] * (ref.x[i] - x[i]) - f_e[i]) / md[i] for i in range(3)]
+
+
+class NewReference(NamedTuple):
+    """The reference a law integrates (eq. 11): X_r and its rate, plain lists."""
+
+    x_r: list
+    xd_r: list
 
 
 class _ImpedanceLaw(Controller):
@@ -37,9 +46,9 @@ class Impedance(_ImpedanceLaw):
 
     id = "impedance"
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
+    def law(self, memory, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         a = target_acceleration(ref, d.x, x_rate, f_e, self._md, self._bd, self._kd)
-        return computed_torque(d, a, f_e), ref.x, [1.0, 1.0, 1.0], None
+        return LawOutput(computed_torque(d, a, f_e), ref.x, [1.0, 1.0, 1.0])
 
 
 class ImpedanceInner(_ImpedanceLaw):
@@ -54,13 +63,12 @@ class ImpedanceInner(_ImpedanceLaw):
 
     id = "impedance_inner"
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
-        x_r = ref.x if state.x_r is None else state.x_r
-        xd_r = ref.xd if state.xd_r is None else state.xd_r
+    def law(self, memory: "NewReference | None", t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
+        x_r, xd_r = (ref.x, ref.xd) if memory is None else memory  # X_r starts on X_d
         xdd_r = target_acceleration(ref, x_r, xd_r, f_e, self._md, self._bd, self._kd)  # eq. 11
         dt = self.dt
         xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
         x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
         kp, kd = self._inner_kp, self._inner_kd
         a = [xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]) for i in range(3)]  # eq. 12
-        return computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], (x_r, xd_r, 0, None)
+        return LawOutput(computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], NewReference(x_r, xd_r))

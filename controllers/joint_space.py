@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from .base import Controller, ControllerState, Ref, matvec, per_axis, solve3, transpose_matvec
+from .base import Controller, LawOutput, Ref, matvec, per_axis, solve3, transpose_matvec
 from .gains import ImplicitGains, JointPDGains
 from .model import Dynamics, ik, kinematics_lists
 
@@ -26,11 +26,11 @@ class JointPD(Controller):
         super().__init__(model, gains, task, dt)
         self._kp, self._kv = list(gains.kp), list(gains.kv)
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
+    def law(self, memory, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
         kp, kv, g = self._kp, self._kv, d.G
         tau = [kp[i] * (theta_d[i] - q[i]) + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
-        return tau, ref.x, [1.0, 1.0, 1.0], None
+        return LawOutput(tau, ref.x, [1.0, 1.0, 1.0])
 
 
 class Implicit(Controller):
@@ -46,10 +46,10 @@ class Implicit(Controller):
         self._kpx = per_axis(task, gains.kpx_stiff, gains.kpx_compliant)
         self._kv = list(gains.kv)
 
-    def law(self, state: ControllerState, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate):
+    def law(self, memory, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
         dx = matvec(d.J, [theta_d[i] - q[i] for i in range(3)])  # J (theta_d - theta)
         spring = transpose_matvec(d.J, [self._kpx[i] * dx[i] for i in range(3)])
         kv, g = self._kv, d.G
         tau = [spring[i] + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
-        return tau, ref.x, [1.0, 1.0, 1.0], None
+        return LawOutput(tau, ref.x, [1.0, 1.0, 1.0])

@@ -15,8 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contract.vocabulary import FAULT_CODES  # what Command.fault can say
-
 from .model import ArmModel
 
 
@@ -56,7 +54,7 @@ class Command:
     ``selection`` the diagonal of S over (y, z, theta), ``f_e`` the filtered F_e it used,
     ``saturated`` per joint whether its torque was clipped at the actuator limit,
     ``sensor_clipped`` whether the wrench reading was at or beyond the sensor's range (and clipped
-    to it), ``fault`` one of ``FAULT_CODES``, or '' if none."""
+    to it), ``fault`` one of ``contract.vocabulary.FAULT_CODES``, or '' if none."""
 
     tau: np.ndarray
     x_reference: np.ndarray

@@ -1,6 +1,6 @@
 """``forcelab tune``: search one controller's gains for a fair comparison.
 
-The search space (``TUNABLE``): per controller a small named set of gains; each is scaled as a
+The search space: per controller the small named set of gains its registration names (``controllers.LAWS``); each is scaled as a
 whole (all three axes of a per-axis gain together) by a factor 10^x with x in [-1, 1] (0.1x to
 10x the default of ``controllers/gains.py``), so x = 0 is the default gains.
 
@@ -27,20 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers import CONTROLLERS, default_gains
+from controllers import CONTROLLERS, default_gains, law
 
 from trials.batch import run_batch
 from trials.spec import SpecError, dumps, parse
 
-TUNABLE = {
-    "joint_pd": ("kp", "kv"),
-    "implicit": ("kpx_compliant", "kv"),
-    "impedance": ("kd_compliant", "md"),
-    "impedance_inner": ("kd_compliant", "md"),
-    "hybrid_pf": ("kpf", "kvf"),
-    "hybrid_pf_abrupt": ("kpf", "kvf"),
-    "hybrid_impedance": ("bd_force", "md_force"),
-}
 BOUND = 1.0  # log10 of the largest factor
 PENALTY_N = 1000.0
 
@@ -48,7 +39,7 @@ PENALTY_N = 1000.0
 @dataclass(frozen=True)
 class Problem:
     controller: str
-    gains: tuple[str, ...] = ()  # default: TUNABLE[controller]
+    gains: tuple[str, ...] = ()  # default: the law's registered tunable gains
     clearances_mm: tuple[float, ...] = (1.0, 0.5)
     misalignments_mm: tuple[float, ...] = (-4.0, -14.0)
     seed: int = 0
@@ -56,7 +47,7 @@ class Problem:
     time_limit_s: float = 3.0
 
     def names(self) -> tuple[str, ...]:
-        return self.gains or TUNABLE[self.controller]
+        return self.gains or law(self.controller).tunable
 
 
 @dataclass

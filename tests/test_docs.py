@@ -31,3 +31,31 @@ def test_the_documents_point_outside_the_repository_nowhere():
         for outside in ("DESIGN.md", "../", "paper/force-control", "shared/"):
             assert outside not in text, f"{document.name} mentions {outside}"
         assert not re.search(r"\bissue \d+", text, re.I), document.name
+
+
+def test_the_documented_law_runs_on_the_plant():
+    """The 'add a law' example of docs/architecture.md, executed as written: built like any law and
+    stepped on the plant, it holds the arm where it started."""
+    import dataclasses
+
+    import numpy as np
+
+    import controllers as C
+    from controllers.model import ik
+    from sim2d import ArmParams, PegScene, Plant, SensorParams
+
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    namespace: dict = {}
+    exec(compile(code, "docs/architecture.md", "exec"), namespace)
+    arm = ArmParams()
+    model = C.ArmModel.from_arm_record(dataclasses.asdict(arm))
+    law = namespace["DampedHold"](model, namespace["DampedHoldGains"](), C.PEG_TASK, 1e-3)
+    x0 = np.array([0.5, 0.3, 0.0])
+    plant = Plant(arm, PegScene(entry_y_m=5.0), ik(model, x0), sensor=SensorParams(noise_std=(0.0, 0.0, 0.0)))
+    state, observation = law.initial_state(), plant.initial_state()
+    for _ in range(500):
+        command, state = law.step(state, C.Sensed(observation.t, observation.q, observation.qd,
+                                                   observation.wrench_sensor), C.Reference.still(x0))
+        observation = plant.step(command.tau)
+    assert np.linalg.norm(observation.ee[:2] - x0[:2]) < 1e-4
