@@ -117,6 +117,8 @@ def success(tr: Trial) -> bool:
     JR3's Table 1 ranges, 100 and 200 N).
     plate: |final_tilt_deg| < 0.2 deg, ``in_contact`` on every sample of the last 0.5 s, and
     steady_force_error_n <= 20 % of |F_d| along the push axis (1 N if F_d = 0)."""
+    if tr.scene not in ("peg", "plate"):
+        raise NotApplicable(f"no success criterion for scene {tr.scene}")
     state = tr.value("status")
     if state in ("diverged", "error"):
         return False

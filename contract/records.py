@@ -55,7 +55,7 @@ ARM = _object({
 _POLYGONS = {"type": "object", "additionalProperties": {"type": "array", "items": _numbers(2), "minItems": 2}}
 _MOUNT = _object({"stiffness_n_per_m": _number(nullable=True), "damping_ns_per_m": _number(), "mass_kg": _number()})
 SCENE = {
-    **_object({"kind": {"enum": ["peg", "plate"]}, "polygons": _POLYGONS, "contact_mu": _number(),
+    **_object({"kind": {"type": "string", "minLength": 1}, "polygons": _POLYGONS, "contact_mu": _number(),
                "mount": _MOUNT}),
     "allOf": [
         {"if": {"properties": {"kind": {"const": "peg"}}},
@@ -67,7 +67,7 @@ SCENE = {
 }
 #: The trial fields the analysis groups and labels by (every field is written; these must be).
 PARAMS = _object({
-    "controller": {"type": "string"}, "scene": {"enum": ["peg", "plate"]}, "seed": {"type": "integer"},
+    "controller": {"type": "string"}, "scene": {"type": "string", "minLength": 1}, "seed": {"type": "integer"},
     "clearance_mm": _number(), "tilt_deg": _number(), "misalignment_mm": _number(),
     "friction": {"type": "boolean"}, "sensor_noise_n": _number(), "env_stiffness_n_per_m": _number(),
     "model_mass_scale": _number(), "gain_set": {"type": "string"}, "gains": {"type": "object"},

@@ -29,7 +29,7 @@ import pymunk
 
 from . import chipmunk as cp
 from .arm import N_JOINTS, ArmParams
-from .scenes import PegScene, Scene, check_tool_fits
+from .scenes import Scene
 from .sensor import SensorParams, WristSensor
 
 # A torque source as a rotary spring: torque = K (rest - q); with K this small, the change of q
@@ -103,9 +103,9 @@ class Plant:
         sensor: SensorParams = SensorParams(),
         seed: int = 0,
     ) -> None:
-        check_tool_fits(scene, arm.tool.width_m)
-        if isinstance(scene, PegScene) != (arm.tool.shape == "peg"):
-            raise ValueError(f"scene.kind {scene.kind!r} needs the matching tool, got tool.shape {arm.tool.shape!r}")
+        scene.check_tool(arm.tool.width_m)
+        if scene.tool_shape != arm.tool.shape:
+            raise ValueError(f"scene.kind {scene.kind!r} needs a {scene.tool_shape} tool, got tool.shape {arm.tool.shape!r}")
         q0 = np.asarray(q0, dtype=float)
         if q0.shape != (N_JOINTS,) or not np.all(np.isfinite(q0)):
             raise ValueError(f"q0 must be {N_JOINTS} finite joint angles, got {q0!r}")
@@ -215,8 +215,7 @@ class Plant:
         if mount.rigid:
             body, origin = space.static_body, (0.0, 0.0)
         else:
-            origin = (scene.entry_y_m, scene.axis_z_m) if isinstance(scene, PegScene) else (
-                scene.wall_y_m, scene.wall_center_z_m)
+            origin = scene.mount_origin_yz
             body = pymunk.Body(mount.mass_kg, mount.mass_kg * 0.01)
             body.position = origin
             space.add(body)

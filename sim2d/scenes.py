@@ -12,12 +12,15 @@ Either environment is rigid (``stiffness_n_per_m`` None) or a block of ``mass_kg
 spring of that stiffness and ``damping_ns_per_m`` in Y and Z (rotation locked), which makes contact
 forces physical rather than a function of the solver's time step. ``contact_mu`` is the Coulomb
 friction coefficient between tool and environment.
+
+A scene is anything with the ``Scene`` protocol's members: the plant needs nothing else of it.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 PAPER_CLEARANCES_MM = (10.0, 1.0, 0.5, 0.01)
 
@@ -73,6 +76,7 @@ class PegScene:
     mount: Mount = Mount()
 
     kind = "peg"
+    tool_shape = "peg"
 
     def __post_init__(self) -> None:
         _positive("scene", "clearance_mm", self.clearance_mm)
@@ -87,6 +91,17 @@ class PegScene:
             raise ValueError(
                 f"scene.chamfer_mm must be in [0, wall_thickness_mm), got {self.chamfer_mm!r}"
             )
+
+    @property
+    def mount_origin_yz(self) -> tuple[float, float]:
+        """Where a spring-mounted block is held: the bore's entry on its axis."""
+        return (self.entry_y_m, self.axis_z_m)
+
+    def check_tool(self, tool_width_m: float) -> None:
+        """A bore narrower than the peg is an impossible scene, whatever the numbers say apart."""
+        if abs(tool_width_m * 1000 - self.peg_diameter_mm) > 1e-9:
+            raise ValueError(f"scene.peg_diameter_mm must equal the tool's width ({tool_width_m * 1000:g} mm), "
+                             f"got {self.peg_diameter_mm!r}")
 
     @property
     def bore_diameter_mm(self) -> float:
@@ -122,6 +137,7 @@ class PlateScene:
     mount: Mount = Mount()
 
     kind = "plate"
+    tool_shape = "plate"
 
     def __post_init__(self) -> None:
         _finite("scene", "tilt_deg", self.tilt_deg)
@@ -133,18 +149,32 @@ class PlateScene:
         _positive("scene", "wall_thickness_m", self.wall_thickness_m)
         _check_mu(self.contact_mu)
 
+    @property
+    def mount_origin_yz(self) -> tuple[float, float]:
+        """Where a spring-mounted wall is held: the centre of its face."""
+        return (self.wall_y_m, self.wall_center_z_m)
+
+    def check_tool(self, tool_width_m: float) -> None:
+        """Any plate fits a wall."""
+
     def polygons(self) -> dict[str, list[tuple[float, float]]]:
         y0, zc, h, t = self.wall_y_m, self.wall_center_z_m, self.wall_height_m / 2, self.wall_thickness_m
         return {"wall": [(y0, zc - h), (y0 + t, zc - h), (y0 + t, zc + h), (y0, zc + h)]}
 
 
-Scene = PegScene | PlateScene
+class Scene(Protocol):
+    """What the plant needs of an environment: world-frame convex polygons (Y, Z) of its fixed or
+    spring-mounted block, the tool shape it is meant for, the tool-environment friction, the mount,
+    the point the mount's springs hold, and a check that a tool of a given width can meet it."""
 
+    kind: str
+    tool_shape: str
+    contact_mu: float
+    mount: Mount
 
-def check_tool_fits(scene: Scene, tool_width_m: float) -> None:
-    """A bore narrower than the peg is an impossible scene, whatever the numbers say apart."""
-    if isinstance(scene, PegScene) and abs(tool_width_m * 1000 - scene.peg_diameter_mm) > 1e-9:
-        raise ValueError(
-            f"scene.peg_diameter_mm must equal the tool's width ({tool_width_m * 1000:g} mm), "
-            f"got {scene.peg_diameter_mm!r}"
-        )
+    def polygons(self) -> dict[str, list[tuple[float, float]]]: ...
+
+    @property
+    def mount_origin_yz(self) -> tuple[float, float]: ...
+
+    def check_tool(self, tool_width_m: float) -> None: ...

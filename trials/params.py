@@ -14,7 +14,8 @@ from dataclasses import asdict, dataclass, field, fields
 
 from contract.vocabulary import CONTROLLER_IDS
 
-SCENES = ("peg", "plate")
+from .scenes import SCENE_KINDS
+
 
 
 def _param(default, help: str, **kw):
@@ -24,7 +25,7 @@ def _param(default, help: str, **kw):
 @dataclass(frozen=True)
 class TrialParams:
     controller: str = _param("impedance_inner", "the control law (a controller id)")
-    scene: str = _param("peg", "peg (insertion, section 3.2) or plate (contact stability, section 3.3)")
+    scene: str = _param("peg", "a registered scene: peg (insertion, section 3.2), plate (contact stability, 3.3)")
     seed: int = _param(0, "the seed of the sensor noise, the trial's only randomness")
     # peg: the paper's Table 2 clearance. -14 mm of misalignment is chosen so that impedance
     # control's new reference rises ~1.4 cm above the original path (section 3.2.2): the paper does
@@ -74,8 +75,8 @@ class TrialParams:
                 raise ValueError(f"spec field {f.name} must be finite, got {value!r}")
         if self.controller not in CONTROLLER_IDS:
             raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLER_IDS)}, got {self.controller!r}")
-        if self.scene not in SCENES:
-            raise ValueError(f"spec field scene must be one of {', '.join(SCENES)}, got {self.scene!r}")
+        if self.scene not in SCENE_KINDS:
+            raise ValueError(f"spec field scene must be one of {', '.join(SCENE_KINDS)}, got {self.scene!r}")
         for name in ("approach_mm", "speed_mps", "hold_s", "sensor_lowpass_hz", "model_mass_scale",
                      "fault_limit_s", "protective_stop_s"):
             if getattr(self, name) <= 0:
@@ -89,8 +90,7 @@ class TrialParams:
     @property
     def trial_id(self) -> str:
         """Readable and deterministic, e.g. ``peg-c0.5mm-impedance_inner-s0``."""
-        where = f"c{self.clearance_mm:g}mm" if self.scene == "peg" else f"t{self.tilt_deg:g}deg"
-        base = f"{self.scene}-{where}-{self.controller}-s{self.seed}"
+        base = f"{self.scene}-{SCENE_KINDS[self.scene].id_fragment(self)}-{self.controller}-s{self.seed}"
         return f"{base}-{self.label}" if self.label else base
 
     def as_dict(self) -> dict:

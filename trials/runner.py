@@ -32,6 +32,7 @@ from .loop import run_loop
 from .params import TrialParams
 from .recorder import Tick, TrialRecorder
 from .rundir import trial_paths
+from .scenes import SCENE_KINDS
 from .tasks import TrialSetup, build, make_controller
 
 RUNAWAY_RAD_S = 50.0  # far beyond any commanded motion: a blown-up simulation or controller
@@ -61,9 +62,7 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
     """The ``trial`` MCAP metadata record (``contract.records``, checked against its schema here):
     enough to re-run the trial and to check the log against rigid-body dynamics without this code."""
     scene, sensor = setup.scene, setup.sensor
-    scene_record = {"kind": scene.kind, **dataclasses.asdict(scene), "polygons": scene.polygons()}
-    if scene.kind == "peg":
-        scene_record.update(bore_diameter_mm=scene.bore_diameter_mm, bottom_y_m=scene.bottom_y_m)
+    scene_record = SCENE_KINDS[setup.params.scene].record(scene)
     return check_trial_record({
         "schema_version": SCHEMA_VERSION,
         "trial_id": setup.params.trial_id,

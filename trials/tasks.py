@@ -1,35 +1,26 @@
 """From a trial's parameters to what each world needs: the true arm and scene for the plant, the
-believed model and task axes for the controller, and the desired trajectory as data.
-
-peg (section 3.2): the tool starts ``approach_mm`` before the bore's entry face, on a path
-``misalignment_mm`` off the bore axis in Z, and cruises along +Y at ``speed_mps`` to 0.5 mm short of
-the bottom. Y is position-controlled and Z force-controlled with F_d = 0 (comply laterally); theta
-is held. The hybrid switch starts on contact.
-plate (section 3.3): the plate, tilted by ``tilt_deg``, cruises along +Y onto the wall and its
-desired path continues ``press_mm`` past the face; Z is position-controlled, Y and theta force-
-controlled with F_d = (force_n, -, 0). The hybrid switch starts 5 mm before the wall.
-"""
+believed model and task axes for the controller, and the desired trajectory as data. What each
+scene means (its geometry, path, task axes) is its scene kind's (``trials/scenes.py``)."""
 
 from __future__ import annotations
 
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 import controllers as C
 from controllers.model import ik
-from sim2d import ArmParams, JointFriction, Mount, PegScene, PhysicsParams, PlateScene, SensorParams, peg_tool, plate_tool
+from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams
 from contract.records import check_section
-from contract.vocabulary import JR3_RANGE
 
 from .params import TrialParams
+from .scenes import SCENE_KINDS
 from .trajectory import cruise_distance, cruise_duration
 
 RAMP_S = 0.5
-BOTTOM_MARGIN_M = 0.0005
-PLATE_SWITCH_MARGIN_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -39,7 +30,7 @@ class TrialSetup:
     params: TrialParams
     arm: ArmParams
     arm_record: dict  # the arm as the contract lays it out (contract.records.ARM)
-    scene: PegScene | PlateScene
+    scene: Any  # a sim2d Scene
     physics: PhysicsParams
     sensor: SensorParams
     model: C.ArmModel
@@ -70,23 +61,10 @@ def build(params: TrialParams) -> TrialSetup:
     """Build (and so validate) every object of a trial; raises ValueError naming the bad field."""
     mount = Mount() if params.env_stiffness_n_per_m == 0 else Mount(stiffness_n_per_m=params.env_stiffness_n_per_m)
     scene_extra = {} if params.contact_mu < 0 else {"contact_mu": params.contact_mu}
-    if params.scene == "peg":
-        scene = PegScene(clearance_mm=params.clearance_mm, chamfer_mm=params.chamfer_mm, mount=mount, **scene_extra)
-        tool = peg_tool(scene.peg_diameter_mm)
-        z = scene.axis_z_m + params.misalignment_mm / 1000
-        start = np.array([scene.entry_y_m - params.approach_mm / 1000, z, 0.0])
-        end = np.array([scene.bottom_y_m - BOTTOM_MARGIN_M, z, 0.0])
-        force = np.zeros(3)
-        task = C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=None, sensor_range=JR3_RANGE)
-    else:
-        scene = PlateScene(tilt_deg=params.tilt_deg, mount=mount, **scene_extra)
-        tool = plate_tool()
-        tilt = math.radians(params.tilt_deg)
-        start = np.array([scene.wall_y_m - params.approach_mm / 1000, scene.wall_center_z_m, tilt])
-        end = np.array([scene.wall_y_m + params.press_mm / 1000, scene.wall_center_z_m, tilt])
-        force = np.array([params.force_n, 0.0, 0.0])
-        task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - PLATE_SWITCH_MARGIN_M,
-                      sensor_range=JR3_RANGE)
+    kind = SCENE_KINDS[params.scene]
+    scene, tool = kind.build(params, mount, scene_extra)
+    start, end, force = (np.array(v, dtype=float) for v in kind.path(params, scene))
+    task = kind.task(params, scene)
     arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction))
     arm_record = check_section("arm", dataclasses.asdict(arm))  # the contract's layout, for the model and the log
     model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale)
