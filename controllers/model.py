@@ -34,12 +34,13 @@ and S^T x is the suffix sum (x_1 + x_2 + x_3, x_2 + x_3, x_3).
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass, replace
 from math import cos, sin
 from typing import NamedTuple
 
 import numpy as np
+
+from contract.checks import check_number
 
 N_JOINTS = 3
 
@@ -107,7 +108,7 @@ class ArmModel:
         for name, (entries, lower, strict) in _FIELD_RULES.items():
             value = getattr(self, name)
             if entries is None:
-                _check_number(f"model.{name}", value, lower, strict)
+                check_number(f"model.{name}", value, lower, strict)
                 object.__setattr__(self, name, float(value))
                 continue
             try:
@@ -117,7 +118,7 @@ class ArmModel:
             if len(values) != entries:
                 raise ValueError(f"model.{name} must have {entries} entries, got {value!r}")
             for i, v in enumerate(values):
-                _check_number(f"model.{name}[{i}]", v, lower, strict)
+                check_number(f"model.{name}[{i}]", v, lower, strict)
             # Lists from a dict become tuples so the model stays hashable and immutable.
             object.__setattr__(self, name, tuple(float(v) for v in values))
         object.__setattr__(self, "_coefficients", self._lumped_coefficients())
@@ -175,24 +176,13 @@ class ArmModel:
         )
 
 
-def _check_number(label: str, value: object, lower: float, strict: bool) -> None:
-    ok = (
-        isinstance(value, numbers.Real)
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and (value > lower if strict else value >= lower)
-    )
-    if not ok:
-        bound = "" if lower == -math.inf else f" {'>' if strict else '>='} {lower:g}"
-        raise ValueError(f"{label} must be a finite number{bound}, got {value!r}")
-
 
 def with_model_error(model: ArmModel, mass_scale: float = 1.0) -> ArmModel:
     """A copy of ``model`` whose link and tool masses and inertias are multiplied by ``mass_scale``.
 
     Geometry (lengths, COM positions) is unchanged, so M(q) and G(q) scale by exactly ``mass_scale``.
     """
-    _check_number("mass_scale", mass_scale, 0.0, True)
+    check_number("mass_scale", mass_scale, 0.0, True)
     return replace(
         model,
         link_masses_kg=tuple(m * mass_scale for m in model.link_masses_kg),

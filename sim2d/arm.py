@@ -23,17 +23,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from contract.checks import check_number
+
 N_JOINTS = 3
 
 
 def _check_positive(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{owner}.{name} must be a finite number > 0, got {value!r}")
+    check_number(f"{owner}.{name}", value, 0.0, strict=True)
 
 
 def _check_non_negative(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        raise ValueError(f"{owner}.{name} must be a finite number >= 0, got {value!r}")
+    check_number(f"{owner}.{name}", value, 0.0)
 
 
 def _check_triple(owner: str, name: str, values: tuple) -> None:

@@ -18,28 +18,24 @@ A scene is anything with the ``Scene`` protocol's members: the plant needs nothi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
+
+from contract.checks import check_number
 
 PAPER_CLEARANCES_MM = (10.0, 1.0, 0.5, 0.01)
 
 
 def _finite(owner: str, name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value)):
-        raise ValueError(f"{owner}.{name} must be a finite number, got {value!r}")
+    check_number(f"{owner}.{name}", value)
 
 
 def _positive(owner: str, name: str, value: float) -> None:
-    _finite(owner, name, value)
-    if value <= 0:
-        raise ValueError(f"{owner}.{name} must be > 0, got {value!r}")
+    check_number(f"{owner}.{name}", value, 0.0, strict=True)
 
 
 def _check_mu(value: float) -> None:
-    _finite("scene", "contact_mu", value)
-    if value < 0:
-        raise ValueError(f"scene.contact_mu must be >= 0, got {value!r}")
+    check_number("scene.contact_mu", value, 0.0)
 
 
 @dataclass(frozen=True)

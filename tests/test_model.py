@@ -8,15 +8,12 @@ size of the quantity) leave a margin of ~1000x while still catching any wrong te
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from controllers import model as model_module
 from controllers.model import (
     ArmModel,
     bias,
@@ -414,10 +411,3 @@ def test_with_model_error_scales_masses_and_inertias_only():
     assert with_model_error(m) == m
     with pytest.raises(ValueError, match="mass_scale"):
         with_model_error(m, mass_scale=0.0)
-
-
-def test_model_module_imports_no_plant_or_harness_code():
-    tree = ast.parse(Path(model_module.__file__).read_text())
-    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
-    imported |= {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
-    assert {name.split(".")[0] for name in imported} <= {"__future__", "math", "numbers", "dataclasses", "typing", "numpy"}

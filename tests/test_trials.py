@@ -81,7 +81,7 @@ GRID = "[[grid]]\ncontroller = ['impedance_inner']\n"
 
 @pytest.mark.parametrize("text, message", [
     ("[defaults]\nclearence_mm = 1.0\n" + GRID, "unknown field defaults.clearence_mm"),
-    ("[defaults]\nclearance_mm = -1.0\n" + GRID, "clearance_mm must be > 0, got -1.0"),
+    ("[defaults]\nclearance_mm = -1.0\n" + GRID, "clearance_mm must be a finite number > 0, got -1.0"),
     ("[defaults]\nclearance_mm = 'wide'\n" + GRID, "clearance_mm must be a float"),
     ("[[grid]]\ncontroller = ['pid']\n", "controller must be one of"),
     ("[[grid]]\ntilt_deg = []\n", "grid[0].tilt_deg must be a non-empty list"),
