@@ -26,11 +26,11 @@ class Tick:
     in_contact: whether the tool touches the environment; max_penetration: deepest
         penetration this tick [m].
     selection: diagonal of S over (y, z, theta), 1 = position-controlled.
+    joints_yz: optional arm polyline for the scene views, (Y, Z) of base, joint 2, joint 3,
+        flange and TCP (5 x 2) [m]; the arm is not drawn for ticks without it.
     fault: the controller's fault code ('' for none); saturated: per joint, whether its torque
         was clipped at the actuator limit; sensor_clipped: whether the wrench reading was clipped
         at the sensor's range.
-    joints_yz: optional arm polyline for the scene views, (Y, Z) of base, joint 2, joint 3,
-        flange and TCP (5 x 2) [m]; the arm is not drawn for ticks without it.
     """
 
     t: float
@@ -46,10 +46,10 @@ class Tick:
     in_contact: bool
     max_penetration: float
     selection: Vec3
+    joints_yz: Sequence[Sequence[float]] | np.ndarray | None = None
     fault: str = ""
     saturated: tuple[bool, bool, bool] = (False, False, False)
     sensor_clipped: bool = False
-    joints_yz: Sequence[Sequence[float]] | np.ndarray | None = None
 
 
 _VECTORS = ("q", "qd", "tau", "tau_friction", "ee", "ee_desired", "ee_reference", "wrench",
