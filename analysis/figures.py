@@ -22,6 +22,7 @@ import polars as pl
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from contract import records
 from contract.vocabulary import CONTROLLER_IDS, JR3_RANGE
 
 from .logs import TrialLog
@@ -37,6 +38,15 @@ def color(controller: str) -> str:
     if controller in CONTROLLER_IDS:
         return _PALETTE[CONTROLLER_IDS.index(controller)]
     return _PALETTE[7 + sum(map(ord, controller)) % 3]
+
+
+def _recorded(log: TrialLog, section: str, key: str):
+    """A value of the log's ``trial`` record, read through the contract, or None if the record
+    lacks it: a figure then goes without that guide line (the metrics say why it is missing)."""
+    try:
+        return records.checked_section(records.adapt(log.metadata), section).get(key)
+    except records.RecordError:
+        return None
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -153,16 +163,15 @@ def plate_time_series(rows: list[dict[str, Any]], logs: dict[str, TrialLog | str
 
     def y(ax, log, row):
         _plot_pose(ax, log, "y", 1e3, color(row["controller"]))
-        wall = log.metadata.get("scene", {}).get("wall_y_m") if isinstance(
-            log.metadata.get("scene"), dict) else None
-        if isinstance(wall, (int, float)):
+        wall = _recorded(log, "scene", "wall_y_m")
+        if wall is not None:
             ax.axhline(wall * 1e3, color="0.2", lw=0.8, label="wall face")
 
     def force(ax, log, row):
         _force_components(ax, log, (("fy", "F_e,y", "#1f77b4"), ("fz", "F_e,z", "#d62728")))
-        trajectory = log.metadata.get("trajectory")
-        if isinstance(trajectory, dict) and isinstance(trajectory.get("force"), list):
-            ax.axhline(trajectory["force"][0], color="k", ls="--", lw=0.8, label="F_d,y")
+        force_d = _recorded(log, "trajectory", "force")
+        if force_d is not None:
+            ax.axhline(force_d[0], color="k", ls="--", lw=0.8, label="F_d,y")
 
     columns = [("tilt theta (deg)", tilt), ("y (mm)", y), ("contact force F_e (N)", force)]
     return _time_series(rows, logs, path, f"Contact stability, {condition}: plate tilt and "
