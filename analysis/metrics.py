@@ -403,8 +403,10 @@ def evaluate(tr: Trial) -> dict[str, Any]:
     source = tr.index_row if tr.index_row is not None else (tr.outcome or {})
     row["reason"] = str(source.get("reason") or "")
     row["log"] = tr.log
-    software = tr.metadata.get("software")
-    row["software"] = orjson.dumps(software, option=orjson.OPT_SORT_KEYS).decode() if software else ""
+    try:
+        row["software"] = orjson.dumps(tr.meta("software"), option=orjson.OPT_SORT_KEYS).decode()
+    except Unavailable:
+        row["software"] = ""
     row["problems"] = "; ".join(dict.fromkeys(tr.problems))
     row["unavailable"] = "; ".join(unavailable)
     row["not_applicable"] = "; ".join(not_applicable)
