@@ -325,3 +325,14 @@ def test_tune_leaves_no_scratch_behind_unless_asked(tmp_path, monkeypatch, capsy
     assert main([*args, "--out", "h.toml", "--scratch", "evals"]) == 0
     assert f"kept in {tmp_path / 'evals'}" in capsys.readouterr().out
     assert list((tmp_path / "evals").glob("eval-*/trials/*.mcap"))
+
+
+def test_a_run_with_every_trial_done_rewrites_nothing(tmp_path):
+    spec = parse(plate_spec(tilts=(2.0,), hold=0.05))
+    out = tmp_path / "run"
+    run_batch(spec, out, workers=1)
+    before = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
+    summary = run_batch(spec, out, workers=1)
+    assert (summary.skipped, summary.ok) == (2, 0)
+    after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
+    assert after == before

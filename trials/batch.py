@@ -151,12 +151,14 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
                                stale_lock=lock.took_over)
         by_id = {t.trial_id: t for t in todo}
         started = time.perf_counter()
+        written: list[str] = []  # trials entered in the index by this run
         if on_start is not None:
             on_start(summary)
 
         def record(result: dict) -> None:
             rows[result["trial_id"]] = index_row(by_id[result["trial_id"]], result)
             write_index(rundir, rows)
+            written.append(result["trial_id"])
             status = result["status"]
             setattr(summary, status, getattr(summary, status) + 1)
             if status != "ok":
@@ -169,15 +171,18 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
                 runner = _run_ray if executor == "ray" else _run_local
                 runner(todo, rundir, workers or os.cpu_count() or 1, address, spawn, record)
         finally:
-            _reconcile(rundir, by_id, rows)
-            write_index(rundir, rows)
+            # an index with nothing new is left as it is (a run with every trial done writes nothing)
+            if _reconcile(rundir, by_id, rows) or written or removed:
+                write_index(rundir, rows)
         summary.wall_s = time.perf_counter() - started
         return summary
 
 
-def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict]) -> None:
+def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict]) -> int:
     """After the executor stopped (done or interrupted): remove what killed workers left partial,
-    and enter in the index any complete log of this batch that finished unrecorded."""
+    and enter in the index any complete log of this batch that finished unrecorded; returns how
+    many it entered."""
+    entered = 0
     for path in (rundir / TRIALS).glob(f"*{PARTIAL_SUFFIX}"):
         if path.name.split(".", 1)[0] in by_id:
             path.unlink(missing_ok=True)
@@ -191,6 +196,8 @@ def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict
             rrd_path.unlink(missing_ok=True)
             continue
         rows[trial_id] = index_row(params, {"trial_id": trial_id, "wall_s": None, **outcome})
+        entered += 1
+    return entered
 
 
 def _run_local(todo, rundir, workers, address, spawn, record) -> None:
