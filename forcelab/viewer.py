@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -58,5 +59,5 @@ def ensure_viewer(port: int) -> str:
         if settled_at is not None and time.monotonic() >= settled_at:
             return url
         time.sleep(0.05)
-    viewer.kill()
+    os.killpg(viewer.pid, signal.SIGKILL)  # the rerun script and the viewer binary it started
     raise BadInput(f"--spawn: the Rerun viewer started did not listen on port {port} within {VIEWER_START_S:g} s")

@@ -213,8 +213,10 @@ def test_spawn_streams_to_a_listening_viewer(tmp_path):
     if not rerun.exists():
         pytest.skip("the rerun executable is not beside this Python")
     port = _free_port()
+    # its own process group: the rerun script starts the server binary as a child, which a kill
+    # of the script alone would leave running
     server = subprocess.Popen([str(rerun), "--serve-grpc", "--port", str(port)], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+                              stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         wait_for(lambda: _listening(port), 30, "the viewer server")
         spec = _write(tmp_path / "s.toml", plate_spec(tilts=(2.0,), hold=0.05))
@@ -223,7 +225,7 @@ def test_spawn_streams_to_a_listening_viewer(tmp_path):
         assert result.returncode == 0, result.stderr
         assert "2 ok" in result.stdout and server.poll() is None
     finally:
-        server.kill()
+        os.killpg(server.pid, signal.SIGKILL)
         server.wait()
 
 
