@@ -16,7 +16,7 @@ from typing import Any
 
 import polars as pl
 
-from contract.files import MCAP_SUFFIX, read_parquet, write_atomically
+from contract.files import MCAP_SUFFIX, PARTIAL_SUFFIX as _PARTIAL, read_parquet, write_atomically
 
 from .logs import LogError, read_trial
 from .metrics import SCHEMA, TOPICS, evaluate
@@ -24,7 +24,7 @@ from .registry import METRICS
 from .trial import Trial
 
 PARALLEL_MIN_LOGS = 8
-PARTIAL_SUFFIX = MCAP_SUFFIX + ".partial"
+PARTIAL_SUFFIX = MCAP_SUFFIX + _PARTIAL  # a log still being written, or killed
 HASHED_FILES = ("registry.py", "trial.py", "metrics.py", "pipeline.py", "logs.py")  # what a row depends on
 
 
