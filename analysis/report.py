@@ -28,7 +28,8 @@ import polars as pl
 from contract.files import read_parquet, write_atomically
 
 from . import figures, studies
-from .claims import VERDICT_RULES, claims_table
+from .claims import (CALIBRATED, ENVIRONMENT_AXIS, GAINS_AXIS, NOT_TESTED, TESTS, VERDICT_RULES,
+                     claims_by_group, claims_table, holds_over, tally)
 from .logs import LogError, TrialLog, read_trial
 from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
                        render_markdown, table)
@@ -131,24 +132,46 @@ def _aggregate(name: str, series: pl.Series) -> Cell:
     return Cell(f"{fmt(name, float(median))} (n={values.len()})", "num")
 
 
-def claims_blocks(claims: pl.DataFrame) -> list[Block]:
-    counts = claims.group_by("verdict").len()
-    tally = ", ".join(f"{r['len']} {r['verdict']}" for r in counts.sort("verdict").iter_rows(named=True))
-    blocks = [p(f"{claims.height} claims: {tally}. Verdict rules: comparison claims — "
-                f"{VERDICT_RULES['comparison']}. 'About' claims — {VERDICT_RULES['about']}. "
-                "The margins (larger: > 10 %, excessive: > 1.5 x, similar: ratio 0.8-1.25) are "
-                "fixed in analysis/claims.py, the same for every controller. Claims are tested on "
-                "the trials at the nominal parameters (no label; several seeds of a condition "
-                "count as their median); the friction and sensor-noise claims also use the trials "
-                "that vary those. Each claim's comparisons are listed below the table.")]
+def _seeds_text(metrics: pl.DataFrame) -> str:
+    counts = nominal(metrics).group_by("controller", "scene", "clearance_mm", "tilt_deg").len()["len"]
+    if counts.len() == 0:
+        return "no nominal trial"
+    lo, hi = int(counts.min()), int(counts.max())
+    return f"{lo} seed{'s' if lo > 1 else ''} per condition" if lo == hi else f"{lo}-{hi} seeds per condition"
+
+
+def _claim_rows(claims: pl.DataFrame) -> list[list[Any]]:
     rows = []
     for r in claims.iter_rows(named=True):
-        css = r["verdict"].replace(" ", "-")
         rule = r["rule"] + (f". Note: {r['note']}" if r["note"] else "")
         rows.append([r["section"], r["claim"], r["metrics"], r["paper_value"], r["measured"],
-                     Cell(r["verdict"], css), rule])
-    blocks.append(table(("section", "claim", "metric(s)", "paper", "measured", "verdict",
-                         "rule and note"), rows))
+                     Cell(r["verdict"], r["verdict"].replace(" ", "-")), rule])
+    return rows
+
+
+CLAIM_HEADERS = ("section", "claim", "metric(s)", "paper", "measured", "verdict", "rule and note")
+
+
+def claims_blocks(claims: pl.DataFrame, metrics: pl.DataFrame) -> list[Block]:
+    counts = tally(claims)
+    tested = sum(counts[v] for v in TESTS)
+    headline = ", ".join(f"{counts[v]} {v}" for v in TESTS)
+    blocks = [p(f"{tested} claims tested: {headline} ({_seeds_text(metrics)}). "
+                f"{counts[CALIBRATED]} calibrated (shown apart: {VERDICT_RULES['calibrated']}); "
+                f"{counts[NOT_TESTED]} not tested (the run lacks the trials their rules need).")]
+    blocks.append(p(f"Verdict rules: comparison claims — {VERDICT_RULES['comparison']}. 'About' "
+                    f"claims — {VERDICT_RULES['about']}. Seeds — {VERDICT_RULES['seeds']}. The "
+                    "margins (larger: > 10 %, excessive: > 1.5 x, similar: ratio 0.8-1.25) are fixed "
+                    "in analysis/claims.py, the same for every controller. Claims are tested on the "
+                    "trials at the nominal parameters (no label) and on the variations each rule "
+                    "names. Each claim's comparisons are listed below the tables."))
+    blocks.append(table(CLAIM_HEADERS, _claim_rows(claims.filter(pl.col("verdict") != CALIBRATED))))
+    calibrated = claims.filter(pl.col("verdict") == CALIBRATED)
+    if calibrated.height:
+        blocks += [h(3, "Calibrated results (not evidence)"), table(CLAIM_HEADERS, _claim_rows(calibrated))]
+    for axis, title in ((ENVIRONMENT_AXIS, "Claims x environment stiffness"),
+                        (GAINS_AXIS, "Claims x gain set")):
+        blocks += group_blocks(claims_by_group(metrics, axis), title)
     evidence = []
     for r in claims.iter_rows(named=True):
         if r["details"]:
@@ -156,6 +179,34 @@ def claims_blocks(claims: pl.DataFrame) -> list[Block]:
                                     f"comparisons ({len(r['details'])})",
                                     [table(("comparison",), [[d] for d in r["details"]])]))
     return blocks + evidence
+
+
+def _short(measured: str) -> str:
+    """'... in 3/8 comparisons ...' -> '3/8'."""
+    for word in measured.split():
+        if "/" in word and word.replace("/", "").isdigit():
+            return word
+    return ""
+
+
+def group_blocks(tables: list, title: str) -> list[Block]:
+    """The claims table across a group axis: one column per value, the range where each holds."""
+    if not tables:
+        return []
+    over = holds_over(tables)
+    headers = ("section", "claim", *(g.name + (" (headline)" if g.headline else "") for g, _ in tables),
+               "holds over")
+    rows = []
+    for claim_row in tables[0][1].iter_rows(named=True):
+        key = claim_row["key"]
+        cells = []
+        for _, t in tables:
+            r = t.filter(pl.col("key") == key).row(0, named=True)
+            cells.append(Cell(f"{r['verdict']} {_short(r['measured'])}".strip(), r["verdict"].replace(" ", "-")))
+        rows.append([claim_row["section"], key, *cells, over[key]])
+    trials = ", ".join(f"{g.name}: {g.trials}" for g, _ in tables)
+    return [h(3, title), p(f"Each column is the whole claims table evaluated on that value's trials "
+                           f"as if it were nominal (trials per column: {trials})."), table(headers, rows)]
 
 
 def missing_blocks(metrics: pl.DataFrame, run_problems: list[str]) -> list[Block]:
@@ -294,7 +345,7 @@ def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.Data
                 f"{errored} error). "
                 f"Written {stamp} from the MCAP logs in {rundir / 'trials'} alone. "
                 "Lengths in the tables are in mm; stored values (metrics.parquet) are SI.")]
-    blocks += [h(2, "Claims of the paper"), *claims_blocks(claims)]
+    blocks += [h(2, "Claims of the paper"), *claims_blocks(claims, metrics)]
     if studies.is_study(metrics.filter(pl.col("success").is_not_null())):
         blocks += [h(2, "Study: beyond the paper's conditions"), *study_blocks(out, metrics)]
     blocks += [h(2, "Figures"), *_figure_blocks(rundir, out, metrics)]
@@ -361,12 +412,13 @@ def main(rundir: str) -> int:
     no_log = metrics.filter(pl.col("log") == "missing", pl.col("status") != "error").height
     incomplete = metrics.filter(pl.col("log").is_in(["partial", "damaged", "unreadable"])).height
     complete = metrics.filter(pl.col("log") == "complete").height
-    verdicts = written["claims"]["verdict"].value_counts().sort("verdict")
-    tally = ", ".join(f"{r['count']} {r['verdict']}" for r in verdicts.iter_rows(named=True))
+    counts = tally(written["claims"])
+    verdicts = ", ".join(f"{counts[v]} {v}" for v in TESTS)
+    apart = ", ".join(f"{counts[v]} {v}" for v in (CALIBRATED, NOT_TESTED))
     print(f"forcelab report: {n} trials analysed ({complete} complete logs, {incomplete} incomplete, "
           f"{no_log} missing; {diverged} diverged, {errored} error) in "
           f"{time.perf_counter() - started:.1f} s")
-    print(f"  claims: {tally}")
+    print(f"  claims tested: {verdicts} ({apart})")
     print(f"  wrote {Path(rundir) / 'metrics.parquet'}")
     print(f"  wrote {written['html']} and {written['markdown'].name} "
           f"({len(written['figures'])} figures)")

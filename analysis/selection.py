@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import polars as pl
 
 from contract.vocabulary import CONTROLLER_IDS
@@ -21,3 +23,18 @@ def nominal(frame: pl.DataFrame) -> pl.DataFrame:
     """The trials at the paper's nominal parameters: those no grid axis beyond scene, clearance,
     tilt, controller and seed labels (label '')."""
     return frame.filter(pl.col("label").fill_null("") == "")
+
+
+_FRAGMENT = re.compile(r"-(?=[a-z])")  # a label joins axis+value fragments; a value may be negative
+
+
+def label_axes(label: str | None) -> list[str]:
+    """The label's fragments (an axis name followed by its value), e.g. ``frictionfalse``."""
+    return [f for f in _FRAGMENT.split(label or "") if f]
+
+
+def varying(frame: pl.DataFrame, axes: tuple[str, ...]) -> pl.DataFrame:
+    """The trials whose label names no grid axis beyond ``axes``."""
+    keep = [all(any(f.startswith(a) for a in axes) for f in label_axes(label))
+            for label in frame["label"].to_list()]
+    return frame.filter(pl.Series(keep, dtype=pl.Boolean))

@@ -374,28 +374,90 @@ def test_a_comparison_claim_counts_the_comparisons_that_hold(implicit, expected)
 
 @pytest.mark.parametrize("shift_m, expected", [(0.0135, C.REPRODUCED), (0.011, C.PARTLY),
                                               (0.005, C.NOT_REPRODUCED)])
-def test_an_about_claim_is_judged_on_the_median_against_the_paper(shift_m, expected):
+def test_a_calibrated_claim_is_measured_but_not_counted_as_evidence(shift_m, expected):
     rows = [{"controller": "impedance_inner", "clearance_mm": c, "reference_shift_z_m": shift_m}
             for c in (10.0, 1.0, 0.5)]
-    result = verdict(table_of(rows), "reference_shift_1p4cm")
-    assert result["verdict"] == expected
-    assert "Stated condition, not evidence" in result["note"]
+    table = C.claims_table(table_of(rows))
+    result = table.filter(pl.col("key") == "reference_shift_1p4cm").row(0, named=True)
+    assert result["verdict"] == C.CALIBRATED and result["note"].startswith("Calibrated: ")
+    assert result["details"][0] == f"the test alone would say: {expected}"  # the about rule, on the median
+    counts = C.tally(table)
+    assert counts[C.CALIBRATED] == 2 and sum(counts[v] for v in C.TESTS) + 2 + counts[C.NOT_TESTED] == len(C.CLAIMS)
 
 
 def test_claims_without_data_are_not_tested_and_every_claim_has_a_row():
     table = C.claims_table(table_of([{"controller": "joint_pd", "clearance_mm": 0.5}]))
-    assert table["key"].to_list() == [c.key for c in C.CLAIMS] and table.height >= 12
-    assert set(table["verdict"]) == {C.NOT_TESTED}
-    assert "Stated condition" in verdict(table_of([]), "contact_at_2s")["note"]
+    assert table["key"].to_list() == [c.key for c in C.CLAIMS] and table.height >= 14
+    calibrated = {c.key for c in C.CLAIMS if c.calibrated_by}
+    assert calibrated == {"contact_at_2s", "reference_shift_1p4cm"}
+    assert set(table.filter(~pl.col("key").is_in(list(calibrated)))["verdict"]) == {C.NOT_TESTED}
+
+
+def _seeded(controller: str, values, metric: str, **other) -> list[dict]:
+    return [{"controller": controller, "clearance_mm": 0.5, "seed": i, metric: v, **other}
+            for i, v in enumerate(values)]
+
+
+@pytest.mark.parametrize("implicit, expected", [
+    ((30, 31, 32, 33, 34), C.REPRODUCED),  # medians 32 vs 20, ranges apart
+    ((30, 31, 32, 33, 15), C.NOT_REPRODUCED),  # median 31 > 1.1 x 20, but a seed at 15 overlaps
+])
+def test_a_larger_relation_must_hold_beyond_the_seeds_spread(implicit, expected):
+    rows = (_seeded("implicit", implicit, "peak_contact_force_n")
+            + _seeded("impedance_inner", (19, 20, 20, 20, 21), "peak_contact_force_n"))
+    result = verdict(table_of(rows), "implicit_vs_impedance")
+    assert result["verdict"] == expected
+    assert "[19 N-21 N, 5 seeds]" in result["details"][0]
+
+
+def test_claims_are_evaluated_per_environment_stiffness_with_the_nominal_one_the_headline():
+    def grid(stiffness: float, label: str, implicit_n: float) -> list[dict]:
+        return [{**r, "env_stiffness_n_per_m": stiffness, "label": label}
+                for r in peg_pairs((implicit_n,) * 4, (20,) * 4, "peak_contact_force_n")]
+
+    rows = (grid(1e5, "", 30) + grid(1e6, "env_stiffness_n_per_m1e+06", 30)
+            + grid(0.0, "env_stiffness_n_per_m0", 20))
+    frame = table_of(rows)
+    assert verdict(frame, "implicit_vs_impedance")["measured"].startswith("implicit larger by > 10 % in 4/4")
+    tables = C.claims_by_group(frame, C.ENVIRONMENT_AXIS)
+    assert [(g.name, g.headline, g.trials) for g, _ in tables] == [
+        ("1e5 N/m", True, 8), ("1e6 N/m", False, 8), ("rigid", False, 8)]
+    verdicts = [t.filter(pl.col("key") == "implicit_vs_impedance")["verdict"].item() for _, t in tables]
+    assert verdicts == [C.REPRODUCED, C.REPRODUCED, C.NOT_REPRODUCED]
+    assert C.holds_over(tables)["implicit_vs_impedance"] == "reproduced at 1e5 N/m, 1e6 N/m of 1e5 N/m, 1e6 N/m, rigid"
+    assert C.claims_by_group(table_of(grid(1e5, "", 30)), C.ENVIRONMENT_AXIS) == []  # one value: no table
+
+
+def test_the_force_derivative_claim_compares_each_kdf_with_none_at_each_noise_level():
+    rows = []
+    for noise, ripple_nominal, ripple_10x in ((0.0, 0.1, 0.1), (1.0, 0.5, 2.0), (3.0, 0.5, 6.0)):
+        for gains, label, ripple in (("{}", "", 0.5), ('{"kdf": 0.0}', "gain_setkdf0", 0.5),
+                                     ('{"kdf": 40.0}', "gain_setkdf10x", ripple_10x)):
+            rows.append({"controller": "hybrid_pf", "clearance_mm": 0.5, "sensor_noise_n": noise,
+                         "gains": gains, "torque_ripple_nm": ripple, "force_ripple_n": ripple,
+                         "label": "-".join(x for x in (label, f"sensor_noise_n{noise:g}") if x)})
+    result = verdict(table_of(rows), "force_derivative_noise")
+    # noise 1 and 3 N: Kdf nominal (no rise) and 10x (rises), on two metrics; noise 0 is the control
+    assert result["measured"].startswith("the force derivative raises ripple by > 10 % in 4/8")
+    assert result["verdict"] == C.PARTLY
+    assert any("noise 3 N: torque_ripple_nm at Kdf 40" in d and d.endswith("-> holds") for d in result["details"])
+
+
+def test_plate_contact_is_stable_only_in_contact_and_without_ripple():
+    rows = [{"scene": "plate", "controller": law, "tilt_deg": 3.0, "in_contact_fraction": fraction,
+             "force_ripple_n": ripple, "contact_losses": 0}
+            for law, fraction, ripple in (("impedance_inner", 1.0, 0.2), ("hybrid_impedance", 1.0, 4.0))]
+    result = verdict(table_of(rows), "plate_contact_stable")
+    assert result["measured"].startswith("in contact >= 0.99 of the settled time with force ripple < 1 N in 1/2")
 
 
 def test_variant_trials_do_not_count_as_nominal_but_feed_the_friction_claims():
     rows = [{"controller": "impedance", "clearance_mm": 0.5, "tracking_rmse_m": 0.05},
             {"controller": "impedance", "clearance_mm": 0.5, "tracking_rmse_m": 0.001,
-             "friction": False, "label": "nofric"},
+             "friction": False, "label": "frictionfalse"},
             {"controller": "impedance_inner", "clearance_mm": 0.5, "tracking_rmse_m": 0.0004},
             {"controller": "impedance_inner", "clearance_mm": 0.5, "tracking_rmse_m": 0.0003,
-             "friction": False, "label": "nofric"}]
+             "friction": False, "label": "frictionfalse"}]
     frame = table_of(rows)
     assert verdict(frame, "friction_degrades_impedance")["verdict"] == C.REPRODUCED
     nullifies = verdict(frame, "inner_loop_nullifies_friction")
@@ -457,9 +519,12 @@ def test_end_to_end_on_a_small_real_grid(tmp_path):
     assert {name: saved.schema[name] for name in DESIGN_COLUMNS} == {
         name: SCHEMA[name] for name in DESIGN_COLUMNS}  # what was written is what is declared
     assert set(saved["log"]) == {"complete"} and saved["contact_onset_s"].null_count() == 0
-    verdicts = dict(C.claims_table(saved).select("key", "verdict").iter_rows())
+    claims = C.claims_table(saved)
+    verdicts = dict(claims.select("key", "verdict").iter_rows())
     # what two peg laws can test is tested, from the data; what they cannot is said so
-    assert verdicts["reference_shift_1p4cm"] in (C.REPRODUCED, C.PARTLY, C.NOT_REPRODUCED)
+    shift = claims.filter(pl.col("key") == "reference_shift_1p4cm").row(0, named=True)
+    assert shift["verdict"] == C.CALIBRATED
+    assert shift["details"][0] in [f"the test alone would say: {v}" for v in C.TESTS]
     assert verdicts["free_space_tracking"] == C.REPRODUCED
     for needs_other_laws in ("implicit_vs_impedance", "abrupt_switch_transient", "plate_aligns",
                              "force_control_lowers_forces", "friction_degrades_impedance"):
