@@ -179,12 +179,16 @@ def insertion_time_s(tr: Trial) -> float:
     return t_deep - start
 
 
+def _contact_magnitude(tr: Trial, contact: pl.DataFrame) -> np.ndarray:
+    """sqrt(fy^2 + fz^2) of ``/contact`` samples: the in-plane contact force."""
+    return np.hypot(tr.column("/contact", "fy", contact), tr.column("/contact", "fz", contact))
+
+
 @metric("peak_contact_force_n", "N", pl.Float64)
 def peak_contact_force_n(tr: Trial) -> float:
     """Largest in-plane contact force over the whole log, max_t sqrt(fy^2 + fz^2) of ``/contact``
     (the true environment force on the tool), N. 0 for a tool that never touched."""
-    contact = tr.topic("/contact")
-    magnitude = np.hypot(tr.column("/contact", "fy", contact), tr.column("/contact", "fz", contact))
+    magnitude = _contact_magnitude(tr, tr.topic("/contact"))
     if np.all(np.isnan(magnitude)):
         raise Unavailable("/contact fy, fz are all null")
     return float(np.nanmax(magnitude))
@@ -225,6 +229,17 @@ def switch_time_s(tr: Trial) -> float:
     return float(t[int(np.argmax(switching))])
 
 
+def _switch_span(tr: Trial) -> tuple[float, float]:
+    """(start, completion) of the selection switch, s: switch_time_s, and the first ``/selection``
+    sample at or after it at which S on the force axes equals its final logged value (the log's
+    last sample if it never does)."""
+    t_start = tr.value("switch_time_s")
+    t, s = _switch_signal(tr)
+    done = (t >= t_start) & np.all(np.abs(s - s[-1]) <= S_EPS, axis=1)
+    t_done = float(t[int(np.argmax(done))]) if done.any() else float(t[-1])
+    return t_start, t_done
+
+
 @metric("switch_transient_n", "N", pl.Float64)
 def switch_transient_n(tr: Trial) -> float:
     """Peak in-plane contact force sqrt(fy^2 + fz^2) of ``/contact`` from the switch's start
@@ -233,20 +248,14 @@ def switch_transient_n(tr: Trial) -> float:
     the force axes equals its final logged value. (b) gives an abrupt switch the same 0.7 s
     window as the paper's 5-step one (at most 0.5 s at the default 0.1 s a step), so the two are
     compared over equal spans. Null if there is no switch."""
-    t_start = tr.value("switch_time_s")
-    t, s = _switch_signal(tr)
-    final = s[-1]
-    after = t >= t_start
-    done = after & np.all(np.abs(s - final) <= S_EPS, axis=1)
-    t_done = float(t[int(np.argmax(done))]) if done.any() else float(t[-1])
+    t_start, t_done = _switch_span(tr)
     t_end = max(t_done, t_start + SWITCH_MIN_SPAN_S) + SWITCH_SETTLE_S
     contact = tr.topic("/contact")
     tc = contact["t"].to_numpy()
     inside = (tc >= t_start) & (tc <= t_end)
     if not inside.any():
         raise Unavailable("/contact has no samples in the switch window")
-    magnitude = np.hypot(tr.column("/contact", "fy", contact), tr.column("/contact", "fz", contact))
-    return float(np.nanmax(magnitude[inside]))
+    return float(np.nanmax(_contact_magnitude(tr, contact)[inside]))
 
 
 @metric("steady_force_error_n", "N", pl.Float64)

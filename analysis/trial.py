@@ -128,11 +128,15 @@ class Trial:
             raise Unavailable(f"{topic} ends at t = {t_last:.3f} s, before the trial's end "
                               f"({duration:.3f} s): no steady state")
 
+    def steady_mask(self, frame: pl.DataFrame, topic: str) -> np.ndarray:
+        """Which samples of a full-length ``frame`` are in its last STEADY_WINDOW_S."""
+        self.require_full_length(frame, topic)
+        t = frame["t"].to_numpy()
+        return t > t[-1] - STEADY_WINDOW_S
+
     def last_window(self, frame: pl.DataFrame, topic: str) -> pl.DataFrame:
         """The samples of the last STEADY_WINDOW_S of a full-length ``frame``."""
-        self.require_full_length(frame, topic)
-        t_last = float(frame["t"][-1])
-        return frame.filter(pl.col("t") > t_last - STEADY_WINDOW_S)
+        return frame.filter(self.steady_mask(frame, topic))
 
     def compute(self, name: str) -> Any:
         """A metric's value, or the Null that says why there is none (memoised)."""
