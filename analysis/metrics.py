@@ -30,9 +30,15 @@ LOSS_MIN_GAP_S = 0.005
 PLATE_FORCE_TOLERANCE = 0.2
 PLATE_FORCE_FLOOR_N = 1.0
 S_EPS = 1e-9
+T_EPS_S = 1e-9  # sample times are whole ns: comparisons with a sum of times allow its rounding
+SWITCH_TAIL_S = 0.02
+SETTLE_S = 0.5
+RIPPLE_WINDOW_S = 0.2
+FIT_MIN_SAMPLES = 100
+FIT_MAX_CONDITION = 1.0e4
 
 #: The topics any metric reads (the others are not decoded).
-TOPICS = ("/ee", "/ee_desired", "/ee_reference", "/contact", "/selection")
+TOPICS = ("/joint_state", "/ee", "/ee_desired", "/ee_reference", "/contact", "/selection")
 AXES = ("y", "z", "theta")
 
 
@@ -363,14 +369,221 @@ def contact_losses(tr: Trial) -> int:
     return losses
 
 
+# --- mechanisms: the torques the laws command, how steady the contact is, the impedance realised ---
+
+def _torques(tr: Trial, joints: pl.DataFrame) -> np.ndarray:
+    """(samples, 3) commanded joint torques tau of ``/joint_state``."""
+    return np.column_stack([tr.column("/joint_state", f"tau{j}", joints) for j in range(3)])
+
+
+@metric("switch_torque_jump_nm", "N m", pl.Float64)
+def switch_torque_jump_nm(tr: Trial) -> float:
+    """The paper's "excessive torque when the selection matrix is switched" (section 2.4): the
+    largest tick-to-tick change of the commanded joint torque, max over joints j and samples k of
+    |tau_j(k+1) - tau_j(k)| (``/joint_state`` tau), over the k+1 from the switch's start
+    (switch_time_s) to 20 ms after its completion (the first sample at or after the start at which
+    S on the force axes equals its final logged value), N m. The change into the switch's first
+    sample counts: that sample's torque is the first commanded with the new S. Null if there is
+    no switch."""
+    t_start, t_done = _switch_span(tr)
+    joints = tr.topic("/joint_state")
+    t = joints["t"].to_numpy()[1:]
+    inside = (t >= t_start - T_EPS_S) & (t <= t_done + SWITCH_TAIL_S + T_EPS_S)
+    jumps = np.abs(np.diff(_torques(tr, joints), axis=0))[inside]
+    if np.all(np.isnan(jumps)):
+        raise Unavailable("/joint_state tau has no pair of samples in the switch's span")
+    return float(np.nanmax(jumps))
+
+
+@metric("peak_torque_nm", "N m", pl.Float64)
+def peak_torque_nm(tr: Trial) -> float:
+    """Largest commanded joint torque over the log, max over samples and joints of |tau_j|
+    (``/joint_state`` tau, after saturation), N m."""
+    tau = np.abs(_torques(tr, tr.topic("/joint_state")))
+    if np.all(np.isnan(tau)):
+        raise Unavailable("/joint_state tau is all null")
+    return float(np.nanmax(tau))
+
+
+def _ripple(t: np.ndarray, x: np.ndarray, window: np.ndarray) -> float:
+    """RMS over the samples ``window`` of x minus its RIPPLE_WINDOW_S centred moving average (at
+    the log's ends, the average of the samples there are); null samples left out of both."""
+    half = int(round(RIPPLE_WINDOW_S / 2 / float(np.median(np.diff(t))))) if t.size > 1 else 0
+    finite = np.isfinite(x)
+    sums = np.concatenate(([0.0], np.cumsum(np.where(finite, x, 0.0))))
+    counts = np.concatenate(([0], np.cumsum(finite)))
+    i = np.arange(x.size)
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, x.size)
+    average = (sums[hi] - sums[lo]) / np.maximum(counts[hi] - counts[lo], 1)
+    residual = (x - average)[window & finite]
+    if residual.size == 0:
+        raise Unavailable("no finite samples in the window")
+    return float(np.sqrt(np.mean(residual * residual)))
+
+
+@metric("torque_ripple_nm", "N m", pl.Float64)
+def torque_ripple_nm(tr: Trial) -> float:
+    """How much noise the law puts into the joint torques: over the last 0.5 s, the RMS of each
+    joint's commanded tau_j (``/joint_state``) minus its 0.2 s centred moving average (at the
+    log's end, the average of the samples there are), root-sum-square over the joints,
+    sqrt(sum_j RMS_j^2), N m. Steady: needs the log to reach the trial's end."""
+    joints = tr.topic("/joint_state")
+    window = tr.steady_mask(joints, "/joint_state")
+    t, tau = joints["t"].to_numpy(), _torques(tr, joints)
+    return math.sqrt(sum(_ripple(t, tau[:, j], window) ** 2 for j in range(3)))
+
+
+def _settled(tr: Trial) -> tuple[pl.DataFrame, np.ndarray]:
+    """``/contact`` and which of its samples are settled: t >= contact_onset_s + SETTLE_S."""
+    onset = tr.value("contact_onset_s")
+    contact = tr.topic("/contact")
+    settled = contact["t"].to_numpy() >= onset + SETTLE_S - T_EPS_S
+    if not settled.any():
+        raise Unavailable(f"the log ends before contact onset + {SETTLE_S} s")
+    return contact, settled
+
+
+@metric("in_contact_fraction", "", pl.Float64)
+def in_contact_fraction(tr: Trial) -> float:
+    """How steadily the tool stays on the surface once it has settled: the fraction of
+    ``/contact`` samples with ``in_contact`` true from contact_onset_s + 0.5 s to the end of the
+    log. Null if the tool never touched."""
+    contact, settled = _settled(tr)
+    return float(np.mean(tr.column("/contact", "in_contact", contact)[settled]))
+
+
+@metric("force_ripple_n", "N", pl.Float64)
+def force_ripple_n(tr: Trial) -> float:
+    """How much the contact force rocks once settled: from contact_onset_s + 0.5 s to the end of
+    the log, the RMS of the in-plane contact force sqrt(fy^2 + fz^2) of ``/contact`` minus its
+    0.2 s centred moving average (at the log's end, the average of the samples there are), N. A
+    fast rocking with spikes shows; a slow press does not. Null if the tool never touched."""
+    contact, settled = _settled(tr)
+    return _ripple(contact["t"].to_numpy(), _contact_magnitude(tr, contact), settled)
+
+
+def _impedance_fit(tr: Trial) -> tuple[float, float, float]:
+    """(M, B, K) of realised_mass_kg / realised_damping_ns_per_m / realised_stiffness_n_per_m
+    (their definition is realised_stiffness_n_per_m's)."""
+    axis = tr.push_axis()
+    if axis == 2:
+        raise NotApplicable("the force direction is a moment axis")
+    pose, force = AXES[axis], ("fy", "fz")[axis]
+    both = tr.joined("/ee", "/ee_desired").join(tr.topic("/contact"), on="t", how="inner")
+    t = both["t"].to_numpy()
+    e = tr.column("/ee", pose, both) - tr.column("/ee_desired", f"{pose}_b", both)
+    f = tr.column("/contact", force, both)
+    touching = tr.column("/contact", "in_contact", both)
+    if t.size < 3:
+        raise tr.absent("fewer than 3 samples of /ee, /ee_desired and /contact")
+    gaps = np.diff(t)
+    dt = float(np.median(gaps))
+    even = (np.abs(gaps[:-1] - dt) < 1e-3 * dt) & (np.abs(gaps[1:] - dt) < 1e-3 * dt)
+    e_rate = (e[2:] - e[:-2]) / (2.0 * dt)
+    e_acc = (e[2:] - 2.0 * e[1:-1] + e[:-2]) / (dt * dt)
+    regressors = np.column_stack([e_acc, e_rate, e[1:-1]])
+    used = (touching[:-2] & touching[1:-1] & touching[2:] & even
+            & np.all(np.isfinite(regressors), axis=1) & np.isfinite(f[1:-1]))
+    n = int(used.sum())
+    if n < FIT_MIN_SAMPLES:
+        raise tr.absent(f"{n} in-contact samples to fit (fewer than {FIT_MIN_SAMPLES})")
+    a, b = regressors[used], f[1:-1][used]
+    scale = np.linalg.norm(a, axis=0)
+    if np.any(scale == 0.0):
+        raise tr.absent("a regressor (e'', e' or e) is zero on every in-contact sample")
+    condition = float(np.linalg.cond(a / scale))
+    if not condition <= FIT_MAX_CONDITION:
+        raise tr.absent(f"regressors nearly collinear: condition number {condition:.3g} > "
+                        f"{FIT_MAX_CONDITION:g}")
+    m, b_, k = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
+    return float(m), float(b_), float(k)
+
+
+@metric("realised_stiffness_n_per_m", "N/m", pl.Float64)
+def realised_stiffness_n_per_m(tr: Trial) -> float:
+    """The in-contact mass-spring-damper the trial realised (section 3.2.2: "in contact the
+    manipulator behaves as a mass-spring-damper system"): K of the least-squares fit
+    f = M e'' + B e' + K e along the task's force direction a (as in steady_force_error_n: peg Z,
+    plate Y), where e = X - X_d (``/ee`` minus ``/ee_desired``) and f = ``/contact`` on a, the
+    force the environment exerts on the tool (-F_e): eq. 8 rearranged, so a surface pushing the
+    tool back from X_d gives K > 0. Samples: those with ``in_contact`` true on themselves and
+    both neighbours; e' and e'' by central differences over the neighbours (which must be one
+    sample interval away). realised_damping_ns_per_m is B (N s/m), realised_mass_kg is M (kg).
+    e'' weighs the fastest motion most, so M and B are the arm's at those frequencies (a law
+    that reacts to a low-passed F_e realises its target only below the filter's cut-off).
+    Null where the fit is not determined: fewer than 100 samples, or the regressors (e'', e', e),
+    each scaled to unit norm, have a condition number above 1e4 (or one is zero throughout), N/m."""
+    return _impedance_fit(tr)[2]
+
+
+@metric("realised_damping_ns_per_m", "N s/m", pl.Float64)
+def realised_damping_ns_per_m(tr: Trial) -> float:
+    """B of the in-contact fit f = M e'' + B e' + K e defined at realised_stiffness_n_per_m,
+    N s/m."""
+    return _impedance_fit(tr)[1]
+
+
+@metric("realised_mass_kg", "kg", pl.Float64)
+def realised_mass_kg(tr: Trial) -> float:
+    """M of the in-contact fit f = M e'' + B e' + K e defined at realised_stiffness_n_per_m, kg."""
+    return _impedance_fit(tr)[0]
+
+
+#: Per law, the logged gains (``gains`` metadata, per axis) of its target impedance on a force
+#: axis: (stiffness, inertia); None where the law has none.
+TARGET_GAINS = {"impedance": ("kd_compliant", "md"), "impedance_inner": ("kd_compliant", "md"),
+                "implicit": ("kpx_compliant", None)}
+
+
+def _target_gain(tr: Trial, which: int) -> float:
+    law = str(tr.param("controller"))
+    name = TARGET_GAINS.get(law, (None, None))[which]
+    if name is None:
+        raise NotApplicable(f"{law} commands no target {('stiffness', 'inertia')[which]}")
+    axis = tr.push_axis()
+    if axis == 2:
+        raise NotApplicable("the force direction is a moment axis")
+    return float(tr.meta("gains", name)[axis])
+
+
+@metric("target_stiffness_n_per_m", "N/m", pl.Float64)
+def target_stiffness_n_per_m(tr: Trial) -> float:
+    """The stiffness the law commands along the task's force direction (that of
+    realised_stiffness_n_per_m), from the logged ``gains``: impedance and impedance_inner
+    kd_compliant (Kd of eq. 8), implicit kpx_compliant (Kpx of eq. 7), N/m. Null for the other
+    laws."""
+    return _target_gain(tr, 0)
+
+
+@metric("target_damping_ns_per_m", "N s/m", pl.Float64)
+def target_damping_ns_per_m(tr: Trial) -> float:
+    """The damping impedance and impedance_inner command along the task's force direction: Bd of
+    eq. 8, critical on the logged gains, 2 sqrt(Kd Md) (target_stiffness_n_per_m,
+    target_mass_kg), N s/m. Null for the other laws."""
+    return 2.0 * math.sqrt(_target_gain(tr, 0) * _target_gain(tr, 1))
+
+
+@metric("target_mass_kg", "kg", pl.Float64)
+def target_mass_kg(tr: Trial) -> float:
+    """The inertia impedance and impedance_inner command along the task's force direction: Md of
+    eq. 8, the logged ``gains`` md, kg. Null for the other laws."""
+    return _target_gain(tr, 1)
+
+
 DESIGN_COLUMNS = (
     "trial_id", "controller", "scene", "clearance_mm", "tilt_deg", "seed", "status", "success",
     "contact_onset_s", "insertion_time_s", "peak_contact_force_n", "reference_shift_z_m",
     "switch_time_s", "switch_transient_n", "steady_force_error_n", "max_penetration_m",
     "tracking_rmse_m", "alignment_time_s", "final_tilt_deg", "contact_losses",
 )
-if tuple(METRICS) != DESIGN_COLUMNS:
-    raise RuntimeError("METRICS must register DESIGN.md's columns, in order")
+#: The columns that test the paper's mechanisms, after DESIGN's.
+MECHANISM_COLUMNS = (
+    "switch_torque_jump_nm", "peak_torque_nm", "torque_ripple_nm", "in_contact_fraction",
+    "force_ripple_n", "realised_stiffness_n_per_m", "realised_damping_ns_per_m", "realised_mass_kg",
+    "target_stiffness_n_per_m", "target_damping_ns_per_m", "target_mass_kg",
+)
+if tuple(METRICS) != DESIGN_COLUMNS + MECHANISM_COLUMNS:
+    raise RuntimeError("METRICS must register DESIGN.md's columns, then the mechanisms', in order")
 
 #: Columns beyond DESIGN's: parameters the claims need, and the row's bookkeeping.
 EXTRA_COLUMNS: dict[str, Any] = {

@@ -188,7 +188,7 @@ def compute_metrics(rundir: str | Path, *, workers: int | None = None,
 
     workers: processes reading logs in parallel (spawned; default: the CPU count; 1: in this
     process). Fewer than ``PARALLEL_MIN_LOGS`` logs to read are read in this process (a worker's
-    start-up, ~0.5 s, costs more than the ~40 ms a log takes); if the pool cannot start (e.g. a
+    start-up, ~0.5 s, costs more than the ~0.1 s a log takes); if the pool cannot start (e.g. a
     ``__main__`` read from stdin cannot be re-imported by spawn), reading falls back to serial.
     use_cache: reuse rows of an earlier metrics.parquet whose log file (name, size, mtime), index
     entry and analysis code are unchanged.

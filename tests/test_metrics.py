@@ -24,7 +24,7 @@ from mcap.writer import Writer
 
 from analysis import claims as C
 from analysis import logs
-from analysis.metrics import DESIGN_COLUMNS, SCHEMA
+from analysis.metrics import DESIGN_COLUMNS, MECHANISM_COLUMNS, SCHEMA
 from analysis.pipeline import RunDirError, analyse_trial, compute_metrics, frame_of
 from analysis.registry import METRICS
 from analysis.report import main, write_report
@@ -111,7 +111,7 @@ def peg_signals() -> dict[str, np.ndarray]:
     at t = 1.0 s; the tip at 0.530 m until 1.6 s, then at 0.5395 m (within 1 mm of the end, 0.54);
     X_r steps up in z at contact with overshoot (+20 mm at 1.05 s) to +14 mm from 1.5 s; contact
     force (fy, fz) = (-5, -3) N with a one-sample fz = +50 N at 1.2 s; contact gaps of 10 ms (a
-    loss) and 3 ms (chatter)."""
+    loss), 3 ms and 4 ms (chatter; the 4 ms one at 2.0 s, after contact onset + 0.5 s)."""
     s = blank(PEG_N)
     t = s["t"]
     y_d = np.minimum(0.50 + 0.02 * t, 0.54)
@@ -127,6 +127,7 @@ def peg_signals() -> dict[str, np.ndarray]:
     touching = t >= 1.0
     touching[1300:1310] = False  # a 10 ms loss
     touching[1400:1403] = False  # 3 ms: ignored
+    touching[2000:2004] = False  # 4 ms: ignored too, but not in contact
     s["in_contact"] = touching
     s["contact"][touching, 0] = -5.0
     s["contact"][touching, 1] = -3.0
@@ -145,7 +146,10 @@ def plate_signals() -> dict[str, np.ndarray]:
     ends 0.2 s after the later of its end, 1.2 s, and 0.5 s after its start: 1.5 s) and of 200 N
     at 1.55 s (after it); theta from 3 deg at 1.0 s falling
     3 deg/s, held at 0.09 deg from 1.97 s, with one 0.25 deg sample at 2.3 s; in the last 0.5 s
-    F_e,y alternates 11 / 9 N (error 1 N)."""
+    F_e,y alternates 11 / 9 N (error 1 N). tau from (5, -3, 1) N m steps by +60 (joint 1) into
+    0.799 s, just before the switch, +45 (joint 2) into its first sample, 0.8 s, -40 (joint 3) into
+    1.215 s, within 20 ms of its completion, and -100 (joint 1) into 1.25 s, after; joint 3 has a
+    one-sample -120 N m spike at 2.0 s."""
     s = blank(PLATE_N)
     t = s["t"]
     s["ee_desired"][:, 0] = 0.63 + 0.01 * t
@@ -166,6 +170,12 @@ def plate_signals() -> dict[str, np.ndarray]:
     s["contact"][1450, 0] = -80.0
     s["contact"][1550, 0] = -200.0
     s["contact"][2500:, 0] = np.where(np.arange(500) % 2 == 0, -11.0, -9.0)
+    s["tau"][:] = (5.0, -3.0, 1.0)
+    s["tau"][799:, 0] += 60.0
+    s["tau"][800:, 1] += 45.0
+    s["tau"][1215:, 2] -= 40.0
+    s["tau"][1250:, 0] -= 100.0
+    s["tau"][2000, 2] = -120.0
     return s
 
 
@@ -177,6 +187,88 @@ def onset_signals() -> dict[str, np.ndarray]:
     s["in_contact"][1000:] = True
     s["contact"][s["in_contact"], 0] = -1.0
     return s
+
+
+def abrupt_signals() -> dict[str, np.ndarray]:
+    """Plate: S on (y, theta) from 1 to 0 at once at 0.8 s; tau steps by 30 N m (joint 2) into
+    0.815 s, within 20 ms of the switch, and by 50 N m into 0.83 s, after."""
+    s = blank(1500)
+    s["selection"][800:, 0] = s["selection"][800:, 2] = 0.0
+    s["tau"][815:, 1] += 30.0
+    s["tau"][830:, 1] += 50.0
+    return s
+
+
+RIPPLE_HZ = 50.0  # a whole number of periods in the 0.2 s moving average
+
+
+def ripple_signals() -> dict[str, np.ndarray]:
+    """Peg, 2 s: contact from 0.5 s with the in-plane force along (0.6, 0.8), 20 N with a
+    one-sample 100 N spike at 0.7 s (before onset + 0.5 s) and from 0.9 s a 2 N oscillation;
+    tau = (10, -7, 2) N m with, from 1.3 s, 3 and 4 N m oscillations on joints 1 and 2, and a 20 N m
+    one on joint 3 from 0.5 to 1.3 s (before the last 0.5 s)."""
+    s = blank(2000)
+    t = s["t"]
+    wave = np.sin(2 * math.pi * RIPPLE_HZ * t)
+    s["in_contact"] = t >= 0.5
+    magnitude = np.where(t >= 0.9, 20.0 + 2.0 * wave, 20.0)
+    magnitude[700] = 100.0
+    s["contact"][:, 0] = -0.6 * magnitude * s["in_contact"]
+    s["contact"][:, 1] = -0.8 * magnitude * s["in_contact"]
+    s["tau"][:] = (10.0, -7.0, 2.0)
+    late = t >= 1.3
+    s["tau"][late, 0] += 3.0 * wave[late]
+    s["tau"][late, 1] += 4.0 * np.sin(2 * math.pi * RIPPLE_HZ * t[late] + 1.0)
+    s["tau"][~late & (t >= 0.5), 2] += 20.0 * wave[~late & (t >= 0.5)]
+    return s
+
+
+MSD_N = 2000
+M_KG, B_NS_PER_M, K_N_PER_M = 4.0, 90.0, 800.0
+
+
+def msd_signals(parts: tuple[tuple[float, float, float], ...] = ((1e-3, 3.0, 0.0), (5e-4, 11.0, 0.3)),
+                offset_m: float = -2e-3) -> dict[str, np.ndarray]:
+    """Peg: a true mass-spring-damper along Z. X_d rises 10 mm/s in z; in contact (from 0.3 s,
+    with a flight out of it from 1.0 to 1.1 s) e = z - z_d = offset + sum a sin(2 pi f t + phi)
+    over ``parts`` (a, f, phi) and /contact fz = M e'' + B e' + K e from the analytic derivatives;
+    out of contact the tool is 5 mm further and fz = 0. In Y the tool wobbles 1 mm behind y_d at
+    2 Hz under fy = -5 N."""
+    s = blank(MSD_N)
+    t = s["t"]
+    e, e_rate, e_acc = np.full(MSD_N, offset_m), np.zeros(MSD_N), np.zeros(MSD_N)
+    for a, hz, phase in parts:
+        w = 2 * math.pi * hz
+        e += a * np.sin(w * t + phase)
+        e_rate += a * w * np.cos(w * t + phase)
+        e_acc -= a * w * w * np.sin(w * t + phase)
+    touching = t >= 0.3
+    touching[1000:1100] = False
+    s["in_contact"] = touching
+    s["ee_desired"][:, 0], s["ee_desired"][:, 1] = 0.5, 0.3 + 0.01 * t
+    s["ee"][:, 0] = 0.499 + 5e-4 * np.sin(2 * math.pi * 2.0 * t)
+    s["ee"][:, 1] = s["ee_desired"][:, 1] + e + np.where(touching, 0.0, 5e-3)
+    s["contact"][touching, 0] = -5.0
+    s["contact"][touching, 1] = (M_KG * e_acc + B_NS_PER_M * e_rate + K_N_PER_M * e)[touching]
+    return s
+
+
+@pytest.fixture(scope="module")
+def mechanisms(tmp_path_factory) -> dict[str, dict]:
+    """Metrics rows of single logs for the mechanism metrics: an abrupt switch, torque and force
+    ripple, a mass-spring-damper (on gains whose Y and Z differ), and one on a single sinusoid."""
+    root = tmp_path_factory.mktemp("mechanisms")
+    msd_meta = metadata("msd", "peg", "impedance_inner", MSD_N)
+    msd_meta["gains"] = {**msd_meta["gains"], "md": [3.0, 4.0, 0.05], "kd_compliant": [500.0, 800.0, 3.0]}
+    logs = {"abrupt": (abrupt_signals(), metadata("abrupt", "plate", "hybrid_pf_abrupt", 1500)),
+            "ripple": (ripple_signals(), metadata("ripple", "peg", "impedance", 2000)),
+            "msd": (msd_signals(), msd_meta),
+            "sine": (msd_signals(((1e-3, 5.0, 0.0),), 0.0), msd_meta)}
+    rows = {}
+    for name, (sig, meta) in logs.items():
+        path = record(root / f"{name}.mcap", sig, meta)
+        rows[name] = analyse_trial(name, str(path), None)
+    return rows
 
 
 @pytest.fixture(scope="module")
@@ -298,14 +390,66 @@ def test_missing_topics_and_logs_give_nulls_with_reasons(metrics):
     assert row(metrics, "extra")["status"] == "unindexed"
 
 
+def test_the_switch_torque_jump_spans_the_switch_and_20_ms_after_it(metrics, mechanisms):
+    # into the switch's first sample: 45; the 60 just before it and the 100 after it do not count
+    assert row(metrics, "plate-a")["switch_torque_jump_nm"] == pytest.approx(45.0)
+    assert mechanisms["abrupt"]["switch_torque_jump_nm"] == pytest.approx(30.0)  # 15 ms after
+    assert row(metrics, "peg-a")["switch_torque_jump_nm"] is None  # no switch
+
+
+def test_peak_torque_is_the_largest_magnitude_on_any_joint(metrics):
+    assert row(metrics, "plate-a")["peak_torque_nm"] == pytest.approx(120.0)  # the -120 N m spike
+    assert row(metrics, "peg-a")["peak_torque_nm"] == pytest.approx(0.0)
+
+
+def test_torque_ripple_is_the_fast_part_over_the_last_half_second(mechanisms):
+    # 3 and 4 N m amplitudes: RMS 3/sqrt 2 and 4/sqrt 2, root-sum-square 5/sqrt 2; the offsets
+    # and the 20 N m oscillation before the window do not count
+    assert mechanisms["ripple"]["torque_ripple_nm"] == pytest.approx(5.0 / math.sqrt(2.0), rel=0.01)
+
+
+def test_the_contact_is_judged_from_onset_plus_half_a_second(metrics, mechanisms):
+    assert row(metrics, "peg-a")["in_contact_fraction"] == pytest.approx(1496 / 1500)  # the 4 ms gap
+    assert row(metrics, "plate-a")["in_contact_fraction"] == pytest.approx(1.0)
+    # the in-plane magnitude's 2 N oscillation; the 100 N spike before onset + 0.5 s does not count
+    assert mechanisms["ripple"]["force_ripple_n"] == pytest.approx(math.sqrt(2.0), rel=0.01)
+    assert mechanisms["abrupt"]["in_contact_fraction"] is None  # never touched
+    assert mechanisms["abrupt"]["force_ripple_n"] is None
+
+
+def test_the_fit_recovers_a_mass_spring_damper_along_the_force_axis(mechanisms):
+    r = mechanisms["msd"]
+    assert r["realised_stiffness_n_per_m"] == pytest.approx(K_N_PER_M, rel=0.02)
+    assert r["realised_damping_ns_per_m"] == pytest.approx(B_NS_PER_M, rel=0.02)
+    assert r["realised_mass_kg"] == pytest.approx(M_KG, rel=0.02)
+    # the target on Z from the logged gains: Kd, Md and the critical 2 sqrt(Kd Md)
+    assert r["target_stiffness_n_per_m"] == pytest.approx(800.0)
+    assert r["target_mass_kg"] == pytest.approx(4.0)
+    assert r["target_damping_ns_per_m"] == pytest.approx(2.0 * math.sqrt(800.0 * 4.0))
+
+
+def test_an_undetermined_fit_and_a_law_without_a_target_are_null(metrics, mechanisms):
+    sine = mechanisms["sine"]  # e'' is -w^2 e: the regressors are collinear
+    for name in ("realised_stiffness_n_per_m", "realised_damping_ns_per_m", "realised_mass_kg"):
+        assert sine[name] is None and f"{name}: regressors nearly collinear" in sine["not_applicable"]
+    onset = row(metrics, "onset")  # implicit: a stiffness only (kpx_compliant on Z)
+    assert onset["target_stiffness_n_per_m"] == pytest.approx(600.0)
+    assert onset["target_damping_ns_per_m"] is None and onset["target_mass_kg"] is None
+    assert onset["realised_stiffness_n_per_m"] is None  # e = 0 throughout
+    plate = row(metrics, "plate-a")  # hybrid_pf: no target impedance
+    assert all(plate[f"target_{n}"] is None for n in ("stiffness_n_per_m", "damping_ns_per_m", "mass_kg"))
+
+
 def test_metrics_parquet_has_every_design_column_with_its_dtype(rundir, metrics):
     saved = pl.read_parquet(rundir / "metrics.parquet")
-    assert tuple(saved.columns[: len(DESIGN_COLUMNS)]) == DESIGN_COLUMNS
+    design = len(DESIGN_COLUMNS)
+    assert tuple(saved.columns[:design]) == DESIGN_COLUMNS
+    assert tuple(saved.columns[design: design + len(MECHANISM_COLUMNS)]) == MECHANISM_COLUMNS
     assert saved.height == 7 and saved.equals(metrics)
     # the contract's dtypes, written out here rather than read from the code under test
     strings = {"trial_id", "controller", "scene", "status"}
     integers = {"seed", "contact_losses"}
-    for name in DESIGN_COLUMNS:
+    for name in DESIGN_COLUMNS + MECHANISM_COLUMNS:
         want = (pl.String if name in strings else pl.Int64 if name in integers
                 else pl.Boolean if name == "success" else pl.Float64)
         assert saved.schema[name] == want, name
