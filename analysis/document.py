@@ -134,9 +134,14 @@ def _md(block: Block) -> str:
 
 # --- formatting values ---------------------------------------------------------------------------
 
+def _is_length(name: str) -> bool:
+    """A column in m (a stiffness or damping "per m" is not)."""
+    return name.endswith("_m") and not name.endswith("_per_m")
+
+
 def display_unit(name: str) -> str:
     """The unit a table prints a metric in (lengths in mm)."""
-    if name.endswith("_m"):
+    if _is_length(name):
         return "mm"
     unit = METRICS[name].unit if name in METRICS else ""
     return unit
@@ -150,7 +155,7 @@ def fmt(name: str, value: Any) -> str:
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, float):
-        if name.endswith("_m"):
+        if _is_length(name):
             return f"{value * 1e3:.3g}"
         if name.endswith("_s"):
             return f"{value:.3f}"

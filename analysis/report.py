@@ -34,16 +34,16 @@ from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell
                        render_markdown, table)
 from .selection import REPRESENTATIVE_CLEARANCE_MM, REPRESENTATIVE_TILT_DEG, nominal, ordered
 from .study_report import study_blocks
-from .metrics import DESIGN_COLUMNS, TOPICS
+from .metrics import DESIGN_COLUMNS, MECHANISM_COLUMNS, TOPICS
 from .pipeline import HASHED_FILES, RunDirError, _code_hash, compute_metrics, scan_rundir
 from .registry import METRICS
 
 PEG_TABLES = ("success", "contact_onset_s", "insertion_time_s", "peak_contact_force_n",
               "reference_shift_z_m", "switch_transient_n", "steady_force_error_n",
-              "max_penetration_m", "tracking_rmse_m", "contact_losses")
+              "max_penetration_m", "tracking_rmse_m", "contact_losses", *MECHANISM_COLUMNS)
 PLATE_TABLES = ("success", "contact_onset_s", "peak_contact_force_n", "switch_transient_n",
                 "steady_force_error_n", "alignment_time_s", "final_tilt_deg", "max_penetration_m",
-                "tracking_rmse_m", "contact_losses")
+                "tracking_rmse_m", "contact_losses", *MECHANISM_COLUMNS)
 
 
 # --- choosing what to show -------------------------------------------------------------------------

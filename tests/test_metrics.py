@@ -24,6 +24,7 @@ from mcap.writer import Writer
 
 from analysis import claims as C
 from analysis import logs
+from analysis.document import display_unit, fmt
 from analysis.metrics import DESIGN_COLUMNS, MECHANISM_COLUMNS, SCHEMA
 from analysis.pipeline import RunDirError, analyse_trial, compute_metrics, frame_of
 from analysis.registry import METRICS
@@ -567,6 +568,13 @@ def test_report_references_only_files_that_exist(rundir, metrics, capsys):
     for name in METRICS:
         assert name in md
     assert all(f"{c.section} " in md for c in C.CLAIMS)
+
+
+def test_tables_print_lengths_in_mm_and_stiffness_per_m_as_stored():
+    assert (display_unit("max_penetration_m"), fmt("max_penetration_m", 0.0025)) == ("mm", "2.5")
+    assert (display_unit("realised_stiffness_n_per_m"), fmt("realised_stiffness_n_per_m", 600.0)) == (
+        "N/m", "600")
+    assert display_unit("target_damping_ns_per_m") == "N s/m"
 
 
 def test_write_report_reads_the_saved_metrics(rundir, metrics):
