@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import orjson
 import polars as pl
+from scipy.signal import butter, sosfilt
 
 from .registry import METRICS, NotApplicable, Null, Unavailable, metric
 from .trial import Trial
@@ -35,7 +36,12 @@ SWITCH_TAIL_S = 0.02
 SETTLE_S = 0.5
 RIPPLE_WINDOW_S = 0.2
 FIT_MIN_SAMPLES = 100
-FIT_MAX_CONDITION = 1.0e4
+FIT_MAX_CONDITION = 1.0e3
+# The fit's band: a law that reacts to a low-passed F_e (the impedance laws' 30 Hz) realises its
+# target only below that cut-off; 8 Hz is below it and well above the targets' natural frequency,
+# sqrt(Kd / Md) / 2 pi = 1.7 Hz (600 N/m, 5 kg). Chosen, stated in the metric's definition.
+FIT_BAND_HZ = 8.0
+FIT_EDGE_S = 0.2  # the filter's start-up at the beginning of each contact run
 
 #: The topics any metric reads (the others are not decoded).
 TOPICS = ("/joint_state", "/ee", "/ee_desired", "/ee_reference", "/contact", "/selection")
@@ -462,6 +468,22 @@ def force_ripple_n(tr: Trial) -> float:
     return _ripple(contact["t"].to_numpy(), _contact_magnitude(tr, contact), settled)
 
 
+def _contact_runs(t: np.ndarray, touching: np.ndarray, dt: float) -> list[tuple[int, int]]:
+    """[start, stop) index ranges where ``touching`` holds on samples one interval apart."""
+    breaks = ~touching.astype(bool)
+    breaks[1:] |= np.abs(np.diff(t) - dt) > 1e-3 * dt
+    runs, start = [], None
+    for i, broken in enumerate(breaks):
+        if broken and start is not None:
+            runs.append((start, i))
+            start = None
+        if not broken and start is None:
+            start = i
+    if start is not None:
+        runs.append((start, len(breaks)))
+    return runs
+
+
 def _impedance_fit(tr: Trial) -> tuple[float, float, float]:
     """(M, B, K) of realised_mass_kg / realised_damping_ns_per_m / realised_stiffness_n_per_m
     (their definition is realised_stiffness_n_per_m's)."""
@@ -476,18 +498,27 @@ def _impedance_fit(tr: Trial) -> tuple[float, float, float]:
     touching = tr.column("/contact", "in_contact", both)
     if t.size < 3:
         raise tr.absent("fewer than 3 samples of /ee, /ee_desired and /contact")
-    gaps = np.diff(t)
-    dt = float(np.median(gaps))
-    even = (np.abs(gaps[:-1] - dt) < 1e-3 * dt) & (np.abs(gaps[1:] - dt) < 1e-3 * dt)
-    e_rate = (e[2:] - e[:-2]) / (2.0 * dt)
-    e_acc = (e[2:] - 2.0 * e[1:-1] + e[:-2]) / (dt * dt)
-    regressors = np.column_stack([e_acc, e_rate, e[1:-1]])
-    used = (touching[:-2] & touching[1:-1] & touching[2:] & even
-            & np.all(np.isfinite(regressors), axis=1) & np.isfinite(f[1:-1]))
+    dt = float(np.median(np.diff(t)))
+    sos = butter(2, FIT_BAND_HZ, fs=1.0 / dt, output="sos")
+    edge = int(round(FIT_EDGE_S / dt))
+    rows, forces = [], []
+    for start, stop in _contact_runs(t, touching, dt):
+        if stop - start < edge + FIT_MIN_SAMPLES // 4:
+            continue
+        # the same linear filter on both sides, from rest, keeps f = M e'' + B e' + K e exact
+        e_band, f_band = sosfilt(sos, e[start:stop]), sosfilt(sos, f[start:stop])
+        e_rate = (e_band[2:] - e_band[:-2]) / (2.0 * dt)
+        e_acc = (e_band[2:] - 2.0 * e_band[1:-1] + e_band[:-2]) / (dt * dt)
+        keep = slice(edge, None)
+        rows.append(np.column_stack([e_acc, e_rate, e_band[1:-1]])[keep])
+        forces.append(f_band[1:-1][keep])
+    regressors = np.concatenate(rows) if rows else np.empty((0, 3))
+    force_band = np.concatenate(forces) if forces else np.empty(0)
+    used = np.all(np.isfinite(regressors), axis=1) & np.isfinite(force_band)
     n = int(used.sum())
     if n < FIT_MIN_SAMPLES:
         raise tr.absent(f"{n} in-contact samples to fit (fewer than {FIT_MIN_SAMPLES})")
-    a, b = regressors[used], f[1:-1][used]
+    a, b = regressors[used], force_band[used]
     scale = np.linalg.norm(a, axis=0)
     if np.any(scale == 0.0):
         raise tr.absent("a regressor (e'', e' or e) is zero on every in-contact sample")
@@ -506,13 +537,15 @@ def realised_stiffness_n_per_m(tr: Trial) -> float:
     f = M e'' + B e' + K e along the task's force direction a (as in steady_force_error_n: peg Z,
     plate Y), where e = X - X_d (``/ee`` minus ``/ee_desired``) and f = ``/contact`` on a, the
     force the environment exerts on the tool (-F_e): eq. 8 rearranged, so a surface pushing the
-    tool back from X_d gives K > 0. Samples: those with ``in_contact`` true on themselves and
-    both neighbours; e' and e'' by central differences over the neighbours (which must be one
-    sample interval away). realised_damping_ns_per_m is B (N s/m), realised_mass_kg is M (kg).
-    e'' weighs the fastest motion most, so M and B are the arm's at those frequencies (a law
-    that reacts to a low-passed F_e realises its target only below the filter's cut-off).
+    tool back from X_d gives K > 0. Fitted in the band below 8 Hz: over each run of in-contact
+    samples (one interval apart), e and f pass the same second-order Butterworth low-pass from
+    rest (the same linear filter on both sides leaves the relation exact), e' and e'' are central
+    differences, and the run's first 0.2 s (the filter's start-up) is dropped. Unfiltered, e''
+    weighs the fastest motion most, where a law reacting to a low-passed F_e (30 Hz) does not
+    apply its impedance; 8 Hz lies between that cut-off and the targets' 1.7 Hz natural frequency
+    (chosen). realised_damping_ns_per_m is B (N s/m), realised_mass_kg is M (kg).
     Null where the fit is not determined: fewer than 100 samples, or the regressors (e'', e', e),
-    each scaled to unit norm, have a condition number above 1e4 (or one is zero throughout), N/m."""
+    each scaled to unit norm, have a condition number above 1e3 (or one is zero throughout), N/m."""
     return _impedance_fit(tr)[2]
 
 
@@ -589,13 +622,13 @@ if tuple(METRICS) != DESIGN_COLUMNS + MECHANISM_COLUMNS:
 EXTRA_COLUMNS: dict[str, Any] = {
     "label": pl.Utf8, "friction": pl.Boolean, "sensor_noise_n": pl.Float64,
     "env_stiffness_n_per_m": pl.Float64, "misalignment_mm": pl.Float64,
-    "model_mass_scale": pl.Float64, "gain_set": pl.Utf8, "gains": pl.Utf8,
-    "reason": pl.Utf8, "log": pl.Utf8, "log_file": pl.Utf8, "problems": pl.Utf8,
+    "model_mass_scale": pl.Float64, "switch_margin_mm": pl.Float64, "peg_tilt_deg": pl.Float64,
+    "gain_set": pl.Utf8, "gains": pl.Utf8, "reason": pl.Utf8, "log": pl.Utf8, "log_file": pl.Utf8, "problems": pl.Utf8,
     "unavailable": pl.Utf8, "not_applicable": pl.Utf8, "software": pl.Utf8, "cache_key": pl.Utf8,
 }
 SCHEMA: dict[str, Any] = {**{m.name: m.dtype for m in METRICS.values()}, **EXTRA_COLUMNS}
 _EXTRA_PARAMS = ("label", "friction", "sensor_noise_n", "env_stiffness_n_per_m",
-                 "misalignment_mm", "model_mass_scale", "gain_set")
+                 "misalignment_mm", "model_mass_scale", "switch_margin_mm", "peg_tilt_deg", "gain_set")
 
 
 def evaluate(tr: Trial) -> dict[str, Any]:

@@ -229,12 +229,13 @@ M_KG, B_NS_PER_M, K_N_PER_M = 4.0, 90.0, 800.0
 
 
 def msd_signals(parts: tuple[tuple[float, float, float], ...] = ((1e-3, 3.0, 0.0), (5e-4, 11.0, 0.3)),
-                offset_m: float = -2e-3) -> dict[str, np.ndarray]:
+                offset_m: float = -2e-3, fast: tuple[float, float, float] | None = None) -> dict[str, np.ndarray]:
     """Peg: a true mass-spring-damper along Z. X_d rises 10 mm/s in z; in contact (from 0.3 s,
     with a flight out of it from 1.0 to 1.1 s) e = z - z_d = offset + sum a sin(2 pi f t + phi)
     over ``parts`` (a, f, phi) and /contact fz = M e'' + B e' + K e from the analytic derivatives;
     out of contact the tool is 5 mm further and fz = 0. In Y the tool wobbles 1 mm behind y_d at
-    2 Hz under fy = -5 N."""
+    2 Hz under fy = -5 N. ``fast`` (a, f, m): one more motion, faster than the fit's band, whose
+    force follows a mass m instead of M (as an arm does above its force filter's cut-off)."""
     s = blank(MSD_N)
     t = s["t"]
     e, e_rate, e_acc = np.full(MSD_N, offset_m), np.zeros(MSD_N), np.zeros(MSD_N)
@@ -250,7 +251,14 @@ def msd_signals(parts: tuple[tuple[float, float, float], ...] = ((1e-3, 3.0, 0.0
     s["ee"][:, 0] = 0.499 + 5e-4 * np.sin(2 * math.pi * 2.0 * t)
     s["ee"][:, 1] = s["ee_desired"][:, 1] + e + np.where(touching, 0.0, 5e-3)
     s["contact"][touching, 0] = -5.0
-    s["contact"][touching, 1] = (M_KG * e_acc + B_NS_PER_M * e_rate + K_N_PER_M * e)[touching]
+    force = M_KG * e_acc + B_NS_PER_M * e_rate + K_N_PER_M * e
+    if fast is not None:
+        a, hz, mass = fast
+        w = 2 * math.pi * hz
+        e = e + a * np.sin(w * t)
+        force = force + (-mass * w * w * a + K_N_PER_M * a) * np.sin(w * t) + B_NS_PER_M * a * w * np.cos(w * t)
+        s["ee"][:, 1] = s["ee_desired"][:, 1] + e + np.where(touching, 0.0, 5e-3)
+    s["contact"][touching, 1] = force[touching]
     return s
 
 
@@ -264,6 +272,7 @@ def mechanisms(tmp_path_factory) -> dict[str, dict]:
     logs = {"abrupt": (abrupt_signals(), metadata("abrupt", "plate", "hybrid_pf_abrupt", 1500)),
             "ripple": (ripple_signals(), metadata("ripple", "peg", "impedance", 2000)),
             "msd": (msd_signals(), msd_meta),
+            "msd_fast": (msd_signals(fast=(2e-5, 100.0, 0.5)), msd_meta),
             "sine": (msd_signals(((1e-3, 5.0, 0.0),), 0.0), msd_meta)}
     rows = {}
     for name, (sig, meta) in logs.items():
@@ -427,6 +436,15 @@ def test_the_fit_recovers_a_mass_spring_damper_along_the_force_axis(mechanisms):
     assert r["target_stiffness_n_per_m"] == pytest.approx(800.0)
     assert r["target_mass_kg"] == pytest.approx(4.0)
     assert r["target_damping_ns_per_m"] == pytest.approx(2.0 * math.sqrt(800.0 * 4.0))
+
+
+def test_the_fit_reads_the_impedance_in_its_band_not_the_arm_above_it(mechanisms):
+    # a 100 Hz motion of 0.02 mm whose force follows 0.5 kg: unfiltered, its e'' (8 m/s^2) would
+    # outweigh the 3 and 11 Hz motions' and pull M towards 0.5 kg
+    r = mechanisms["msd_fast"]
+    assert r["realised_mass_kg"] == pytest.approx(M_KG, rel=0.05)
+    assert r["realised_damping_ns_per_m"] == pytest.approx(B_NS_PER_M, rel=0.05)
+    assert r["realised_stiffness_n_per_m"] == pytest.approx(K_N_PER_M, rel=0.02)
 
 
 def test_an_undetermined_fit_and_a_law_without_a_target_are_null(metrics, mechanisms):
