@@ -112,9 +112,9 @@ class HybridGains(CommonGains):
     axis, which needs strong damping (120 /s; 10 /s lets it run to torque saturation). A push axis
     (the plate's Y) is held by the surface F_d drives it onto; light damping (10 /s) there keeps the
     approach the law's own, so the abrupt switch's effect stays visible.
-    The switch (see ``hybrid.py``): ``switch_steps`` levels, one per ``switch_step_m`` of TCP travel
-    along the approach axis or per ``switch_step_s``, whichever comes first, from the task's
-    switch start or from F_e first exceeding ``contact_threshold_n``."""
+    The switch (see ``hybrid.py``): S moves linearly with the TCP's travel along the approach axis
+    over ``switch_steps`` steps of ``switch_step_m`` from the task's switch start (section 3.2.3's
+    5 steps; 0 steps: S jumps there in one tick)."""
 
     kpp: Triple = _KP
     kdp: Triple = _KD
@@ -122,10 +122,8 @@ class HybridGains(CommonGains):
     kdf: float = 4.0
     kvf: Triple = (10.0, 120.0, 120.0)
     force_compliance: Triple = (1e-4, 1e-4, 0.01)
-    switch_steps: int = divisor(5)
+    switch_steps: int = 5
     switch_step_m: float = divisor(1e-3)
-    switch_step_s: float = divisor(0.1)
-    contact_threshold_n: float = 2.0
 
 
 @dataclass(frozen=True)

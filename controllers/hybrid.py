@@ -1,19 +1,22 @@
 """Hybrid control (section 2.4): the selection matrix S splits the task axes into a position- and a
 force-controlled subspace, switched from all-position to the task's split as contact is made.
 
-The switch (section 3.2.3) is divided into ``switch_steps`` levels "corresponding to the position of
-the end-effector": it begins when the TCP passes the task's ``switch_start_m`` along the approach
-axis (or on contact, |F_e| above the threshold, if that comes first) and climbs one level for every
-``switch_step_m`` the TCP advances from there, or every ``switch_step_s`` if the tool is blocked.
-Switching during the approach is the point (section 2.4): handed abruptly to the force law, which
-with F = 0 < F_d accelerates the tool, the end-effector hits the environment hard; interpolated,
-the position loop's share keeps the approach slow. ``hybrid_pf_abrupt`` is the same law with one
-level: S jumps in one tick (the paper's unstable case).
+The switch (section 3.2.3) divides "the selection matrix transition section into 5 steps
+corresponding to the position of the end-effector": S depends on the TCP's position along the
+approach axis alone, never on time or force, and is the same rule for every scene. It begins where
+the TCP passes the task's ``switch_start_m`` (the contact surface less a margin) and moves S on each
+force axis linearly from 1 to 0 with the TCP's advance over ``switch_steps`` x ``switch_step_m``
+(5 x 1 mm): continuous within each step, not jumps of 1/5. S only ever moves towards force
+control: a TCP that retreats keeps the furthest advance it reached; one that is blocked keeps S
+where it is. ``hybrid_pf_abrupt`` is the same law with ``switch_steps = 0``: a transition section
+of no length, so S jumps from 1 to its final value in one tick at the same start point (the paper's
+unstable case). Switching during the approach is the point (section 2.4): handed abruptly to the
+force law, which with F = 0 < F_d accelerates the tool, the end-effector hits the environment hard;
+interpolated, the position loop's share keeps the approach slow.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -23,11 +26,10 @@ from .model import Dynamics
 
 
 class Switch(NamedTuple):
-    """The selection switch's progress: ``level`` in 0 (all position) .. switch_steps (fully
-    switched), and ``origin``, (t, TCP along the approach axis) when it began (None: not yet)."""
+    """The selection switch's progress: ``fraction`` of the way from all position (0) to the task's
+    split (1); the furthest advance of the TCP along the transition section so far."""
 
-    level: int = 0
-    origin: tuple[float, float] | None = None
+    fraction: float = 0.0
 
 
 class SwitchAndReference(NamedTuple):
@@ -39,23 +41,18 @@ class SwitchAndReference(NamedTuple):
     xd_r: list | None = None
 
 
-def switch_progress(switch: Switch, t: float, x: list, f_e: list, task, gains: HybridGains) -> Switch:
-    """The switch after this tick (see the module docstring)."""
-    axis, origin = task.approach_axis, switch.origin
-    if origin is None:
-        reached = task.switch_start_m is not None and x[axis] >= task.switch_start_m
-        if not reached and math.hypot(f_e[0], f_e[1]) <= gains.contact_threshold_n:
-            return Switch()
-        origin = (t, x[axis])
-    by_position = int((x[axis] - origin[1]) / gains.switch_step_m)
-    by_time = int((t - origin[0]) / gains.switch_step_s)
-    level = 1 + max(by_position, by_time, switch.level - 1)
-    return Switch(min(gains.switch_steps, level), origin)
+def switch_fraction(previous: float, x_along: float, start_m: float, ramp_m: float) -> float:
+    """The switch's progress after this tick, from the TCP's position ``x_along`` on the approach
+    axis: its advance past ``start_m`` over the transition's length ``ramp_m``, within [0, 1] (a
+    step at ``start_m`` when ``ramp_m`` is 0), and never less than ``previous``."""
+    advance = x_along - start_m
+    if advance < 0.0:
+        return previous
+    return max(previous, 1.0 if advance >= ramp_m else advance / ramp_m)
 
 
-def selection_diagonal(level: int, steps: int, force_axes) -> list:
-    """diag(S): 1 on position axes; on force axes 1 - level/steps (1 = position, 0 = force)."""
-    fraction = level / steps
+def selection_diagonal(fraction: float, force_axes) -> list:
+    """diag(S): 1 on position axes; on force axes 1 - fraction (1 = position, 0 = force)."""
     return [1.0 - fraction if f else 1.0 for f in force_axes]
 
 
@@ -77,12 +74,17 @@ def position_acceleration(ref: Ref, x, x_rate, kp, kd) -> list:
 class _Hybrid(Controller):
     def __init__(self, model, gains: HybridGains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
+        if task.switch_start_m is None:
+            raise ValueError("task.switch_start_m is required by the hybrid laws: where along the approach axis "
+                             "the selection switch begins")
         self._kpp, self._kdp = list(gains.kpp), list(gains.kdp)
+        self._ramp_m = gains.switch_steps * gains.switch_step_m
 
-    def switched_position_law(self, switch: Switch, t: float, d: Dynamics, x_rate, ref: Ref, f_e):
+    def switched_position_law(self, switch: Switch, d: Dynamics, x_rate, ref: Ref):
         """(switch, diag S, a_T): the switch's progress and eq. 14's position acceleration."""
-        switch = switch_progress(switch, t, d.x, f_e, self.task, self.gains)
-        s = selection_diagonal(switch.level, self.gains.switch_steps, self.task.force_axes)
+        task = self.task
+        switch = Switch(switch_fraction(switch.fraction, d.x[task.approach_axis], task.switch_start_m, self._ramp_m))
+        s = selection_diagonal(switch.fraction, task.force_axes)
         return switch, s, position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
 
 
@@ -108,7 +110,7 @@ class HybridPF(_Hybrid):
 
     def law(self, memory: Switch, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         g = self.gains
-        switch, s, a_t = self.switched_position_law(memory, t, d, x_rate, ref, f_e)
+        switch, s, a_t = self.switched_position_law(memory, d, x_rate, ref)
         c, kv = g.force_compliance, g.kvf
         a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - kv[i] * x_rate[i]
                for i in range(3)]  # eq. 15
@@ -117,10 +119,11 @@ class HybridPF(_Hybrid):
 
 
 class HybridPFAbrupt(HybridPF):
-    """``hybrid_pf`` with the selection matrix switched in one tick."""
+    """``hybrid_pf`` with the selection matrix switched in one tick: no transition section
+    (``switch_steps = 0``)."""
 
     id = "hybrid_pf_abrupt"
-    default_gains = replace(HybridGains(), switch_steps=1)
+    default_gains = replace(HybridGains(), switch_steps=0)
 
 
 class HybridImpedance(_Hybrid):
@@ -142,9 +145,9 @@ class HybridImpedance(_Hybrid):
 
     def law(self, memory: SwitchAndReference, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         g = self.gains
-        switch, s, a_t = self.switched_position_law(memory.switch, t, d, x_rate, ref, f_e)
+        switch, s, a_t = self.switched_position_law(memory.switch, d, x_rate, ref)
         kp, kd = self._kpp, self._kdp
-        if switch.level == 0:
+        if switch.fraction == 0.0:
             return LawOutput(computed_torque(d, a_t, force_subspace(s, f_e)), ref.x, s, memory._replace(switch=switch))
         x_r = d.x if memory.x_r is None else memory.x_r  # X_r starts at the tool's pose
         xd_r = x_rate if memory.xd_r is None else memory.xd_r

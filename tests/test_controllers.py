@@ -19,6 +19,7 @@ from sim2d.plant import PhysicsParams
 FREE_PATH = ((0.45, 0.30, 0.0), (0.60, 0.40, 0.1), 1.5)  # 0.18 m and 0.1 rad in 1.5 s
 IDEAL_SENSOR = SensorParams(noise_std=(0.0, 0.0, 0.0), lowpass_hz=None, adc_bits=None, dac_bits=None)
 SPRING_WALL = Mount(stiffness_n_per_m=2e4, damping_ratio=0.125, mass_kg=2.0)  # a 2 kg block, 50 N s/m
+HYBRID_PEG_TASK = C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=0.545)  # the hybrid laws need a start
 
 
 def rms(values) -> float:
@@ -310,9 +311,10 @@ def test_a_singular_pose_is_named_a_singular_jacobian():
     ("impedance_inner", {"md": [5.0, 0.0, 0.05]}, "gains.md must be > 0"),
     ("hybrid_impedance", {"md_force": [5.0, 5.0, 0.0]}, "gains.md_force must be > 0"),
     ("hybrid_pf", {"switch_steps": 2.7}, "gains.switch_steps must be an integer"),
-    ("hybrid_pf", {"switch_steps": 0}, "gains.switch_steps must be > 0"),
-    ("hybrid_pf", {"switch_step_s": 0.0}, "gains.switch_step_s must be > 0"),
+    ("hybrid_pf", {"switch_steps": -1}, "gains.switch_steps must be finite and >= 0"),
     ("hybrid_pf", {"switch_step_m": 0.0}, "gains.switch_step_m must be > 0"),
+    ("hybrid_pf", {"switch_step_s": 0.1}, "gains.switch_step_s is not a gain of this controller"),
+    ("hybrid_impedance", {"contact_threshold_n": 2.0}, "gains.contact_threshold_n is not a gain of this controller"),
     ("joint_pd", {"force_cutoff_hz": 0.0}, "gains.force_cutoff_hz must be > 0"),
     ("joint_pd", {"kp": [1.0, 2.0]}, "gains.kp must be 3 numbers"),
     ("joint_pd", {"kp": [1.0, 2.0, "x"]}, "gains.kp must be 3 numbers"),
@@ -320,11 +322,11 @@ def test_a_singular_pose_is_named_a_singular_jacobian():
 ])
 def test_gains_that_would_divide_by_zero_or_truncate_are_refused(controller_id, overrides, message):
     with pytest.raises(ValueError, match=message):
-        C.make_controller(controller_id, model_of(WITH_FRICTION), C.PEG_TASK, 1e-3, overrides)
+        C.make_controller(controller_id, model_of(WITH_FRICTION), HYBRID_PEG_TASK, 1e-3, overrides)
 
 
 def test_an_integral_float_is_taken_as_an_integer_gain():
-    ctl = C.make_controller("hybrid_pf", model_of(WITH_FRICTION), C.PEG_TASK, 1e-3, {"switch_steps": 3.0})
+    ctl = C.make_controller("hybrid_pf", model_of(WITH_FRICTION), HYBRID_PEG_TASK, 1e-3, {"switch_steps": 3.0})
     assert ctl.gains.switch_steps == 3 and isinstance(ctl.gains.switch_steps, int)
 
 
@@ -342,19 +344,21 @@ def test_torques_saturate_at_the_actuator_limits_and_say_so():
 def test_gain_overrides_are_checked():
     model = model_of(WITH_FRICTION)
     with pytest.raises(ValueError, match="gains.kpp_typo is not a gain"):
-        C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3, {"kpp_typo": 1.0})
+        C.make_controller("hybrid_pf", model, HYBRID_PEG_TASK, 1e-3, {"kpp_typo": 1.0})
     with pytest.raises(ValueError, match="gains.kpf must be"):
-        C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3, {"kpf": -1.0})
+        C.make_controller("hybrid_pf", model, HYBRID_PEG_TASK, 1e-3, {"kpf": -1.0})
     with pytest.raises(ValueError, match="controller must be one of"):
-        C.make_controller("pid", model, C.PEG_TASK, 1e-3)
-    tuned = C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3, {"kpf": 900, "kpp": [1.0, 2.0, 3.0]})
+        C.make_controller("pid", model, HYBRID_PEG_TASK, 1e-3)
+    with pytest.raises(ValueError, match="task.switch_start_m is required by the hybrid laws"):
+        C.make_controller("hybrid_pf", model, C.PEG_TASK, 1e-3)
+    tuned = C.make_controller("hybrid_pf", model, HYBRID_PEG_TASK, 1e-3, {"kpf": 900, "kpp": [1.0, 2.0, 3.0]})
     assert tuned.gains.kpf == 900.0 and tuned.gains.kpp == (1.0, 2.0, 3.0)
 
 
 def test_controllers_are_pure_functions_of_their_state():
     """The same state and inputs give the same command, however often and in whatever order."""
     model = model_of(WITH_FRICTION)
-    ctl = C.make_controller("hybrid_impedance", model, C.PEG_TASK, 1e-3)
+    ctl = C.make_controller("hybrid_impedance", model, HYBRID_PEG_TASK, 1e-3)
     x = np.array([0.5, 0.3, 0.0])
     sensed = C.Sensed(0.0, ik(model, x), np.zeros(3), np.array([1.0, 3.0, 0.1]))
     _, state = ctl.step(ctl.initial_state(), sensed, C.Reference.still(x))
@@ -365,13 +369,26 @@ def test_controllers_are_pure_functions_of_their_state():
     assert math.isfinite(first.tau.sum())
 
 
-def test_the_selection_matrix_steps_through_five_levels():
-    """hybrid_pf's diag(S) on the force axis visits 1, 0.8, 0.6, 0.4, 0.2, 0 in order; the abrupt
-    variant goes from 1 to 0 in one tick."""
-    for cid, expected in (("hybrid_pf", [1.0, 0.8, 0.6, 0.4, 0.2, 0.0]), ("hybrid_pf_abrupt", [1.0, 0.0])):
-        levels = []
-        for r, c, o in press_and_slide(cid, FRICTIONLESS, SPRING_WALL):
-            level = round(float(c.selection[0]), 6)
-            if not levels or level != levels[-1]:
-                levels.append(level)
-        assert levels == expected
+def test_the_selection_matrix_follows_the_tcp_s_furthest_advance():
+    """In closed loop on the plate, hybrid_pf's diag(S) on each force axis is 1 minus the TCP's
+    furthest advance past the switch start over 5 mm, clipped to [0, 1], at every tick; the
+    position axis stays 1. The abrupt variant goes from 1 to 0 in one tick, where the TCP first
+    passes the same start."""
+    margin_m, ramp_m = 0.005, 0.005
+    arm, scene = plate_against_wall(FRICTIONLESS, SPRING_WALL)
+    start_m = scene.wall_y_m - margin_m
+    for cid in ("hybrid_pf", "hybrid_pf_abrupt"):
+        rows = press_and_slide(cid, FRICTIONLESS, SPRING_WALL, margin_m=margin_m)
+        s = np.array([c.selection for r, c, o in rows])
+        furthest = np.maximum.accumulate([o.ee[0] for r, c, o in rows])
+        if cid == "hybrid_pf":
+            expected = 1.0 - np.clip((furthest - start_m) / ramp_m, 0.0, 1.0)
+            assert len(np.unique(np.round(s[:, 0], 6))) > 100  # continuous, not 6 levels
+        else:
+            expected = np.where(furthest >= start_m, 0.0, 1.0)
+            assert np.count_nonzero(np.diff(s[:, 0])) == 1
+        assert s[-1, 0] == 0.0  # fully switched by the end
+        # the controller's TCP is its model's forward kinematics, within nanometres of the plant's
+        np.testing.assert_allclose(s[:, 0], expected, atol=1e-5)
+        np.testing.assert_allclose(s[:, 2], expected, atol=1e-5)
+        np.testing.assert_array_equal(s[:, 1], 1.0)

@@ -56,7 +56,8 @@ class PegOnWall:
         return [y0 - params.approach_mm / 1000, zc, 0.0], [y0 + params.press_mm / 1000, zc, 0.0], [params.force_n, 0.0, 0.0]
 
     def task(self, params, scene):
-        return C.Task(force_axes=(True, False, False), switch_start_m=scene.wall_y_m - 0.005, sensor_range=JR3_RANGE)
+        return C.Task(force_axes=(True, False, False), switch_start_m=scenes.switch_start_m(params, scene.wall_y_m),
+                      sensor_range=JR3_RANGE)
 
     def record(self, scene) -> dict:
         return scenes.base_record(scene)

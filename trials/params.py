@@ -40,6 +40,9 @@ class TrialParams:
     speed_mps: float = _param(0.01, "cruise speed of the desired path (0.5 s ramps)")
     press_mm: float = _param(15.0, "plate: how far X_d continues past the wall's face")
     force_n: float = _param(10.0, "plate: F_d along the push direction for the hybrid laws")
+    switch_margin_mm: float = _param(
+        5.0, "hybrid laws: the selection switch begins this far before the contact surface (the bore's entry "
+        "face, the wall) along the approach axis (chosen: the paper gives none)")
     hold_s: float = _param(1.0, "time the trial goes on after the desired path ends")
     friction: bool = _param(True, "joint friction (Coulomb with stiction, and viscous) in the plant")
     # 1e5 N/m: an aluminium peg and hole in a robotic insertion cell, the stiffest of the
@@ -92,8 +95,8 @@ class TrialParams:
                      "fault_limit_s", "protective_stop_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"spec field {name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("press_mm", "force_n", "env_stiffness_n_per_m", "env_damping_ratio", "env_mass_kg",
-                     "sensor_noise_n", "protective_stop_n"):
+        for name in ("press_mm", "force_n", "switch_margin_mm", "env_stiffness_n_per_m", "env_damping_ratio",
+                     "env_mass_kg", "sensor_noise_n", "protective_stop_n"):
             if getattr(self, name) < 0:
                 raise ValueError(f"spec field {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("sensor_adc_bits", "sensor_dac_bits"):

@@ -11,10 +11,13 @@ is parsed.
 peg (section 3.2): the tool starts ``approach_mm`` before the bore's entry face, on a path
 ``misalignment_mm`` off the bore axis in Z, and cruises along +Y at ``speed_mps`` to 0.5 mm short of
 the bottom. Y is position-controlled and Z force-controlled with F_d = 0 (comply laterally); theta
-is held. The hybrid switch starts on contact.
+is held. The contact surface is the bore's entry face (where the chamfer begins).
 plate (section 3.3): the plate, tilted by ``tilt_deg``, cruises along +Y onto the wall and its
 desired path continues ``press_mm`` past the face; Z is position-controlled, Y and theta force-
-controlled with F_d = (force_n, -, 0). The hybrid switch starts 5 mm before the wall.
+controlled with F_d = (force_n, -, 0). The contact surface is the wall's face.
+
+Both hybrid switches start by one rule (``switch_start_m``): ``switch_margin_mm`` before the
+scene's contact surface along the approach axis.
 """
 
 from __future__ import annotations
@@ -26,7 +29,6 @@ from typing import Any, Protocol
 from contract.vocabulary import JR3_RANGE
 
 BOTTOM_MARGIN_M = 0.0005
-PLATE_SWITCH_MARGIN_M = 0.005
 
 
 class SceneKind(Protocol):
@@ -42,10 +44,17 @@ class SceneKind(Protocol):
         """(X_d at t = 0, X_d once the cruise is over, F_d once in contact)."""
 
     def task(self, params, scene):
-        """The controllers.Task: force axes, approach axis, where the hybrid switch starts."""
+        """The controllers.Task: force axes, approach axis, where the hybrid switch starts
+        (``switch_start_m``)."""
 
     def record(self, scene) -> dict:
         """The log's ``scene`` record: kind, the scene's fields, polygons, and derived geometry."""
+
+
+def switch_start_m(params, surface_m: float) -> float:
+    """Where the hybrid switch begins on the approach axis: ``switch_margin_mm`` before the contact
+    surface at ``surface_m``."""
+    return surface_m - params.switch_margin_mm / 1000
 
 
 def base_record(scene) -> dict:
@@ -75,7 +84,8 @@ class PegInHole:
     def task(self, params, scene):
         import controllers as C
 
-        return C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=None, sensor_range=JR3_RANGE)
+        return C.Task(force_axes=C.PEG_TASK.force_axes, switch_start_m=switch_start_m(params, scene.entry_y_m),
+                      sensor_range=JR3_RANGE)
 
     def record(self, scene) -> dict:
         return {**base_record(scene), "bore_diameter_mm": scene.bore_diameter_mm, "bottom_y_m": scene.bottom_y_m}
@@ -100,7 +110,7 @@ class PlateOnWall:
     def task(self, params, scene):
         import controllers as C
 
-        return C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - PLATE_SWITCH_MARGIN_M,
+        return C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=switch_start_m(params, scene.wall_y_m),
                       sensor_range=JR3_RANGE)
 
     def record(self, scene) -> dict:
