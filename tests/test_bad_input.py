@@ -85,6 +85,7 @@ CASES = [
     ("trial-adc-bits", "trial --out {tmp}/t --sensor-adc-bits 40", "spec field sensor_adc_bits must be from 0 (none) to 32, got 40"),
     ("trial-damping", "trial --out {tmp}/t --env-damping-ratio -1", "spec field env_damping_ratio must be >= 0, got -1.0"),
     ("trial-switch-margin", "trial --out {tmp}/t --switch-margin-mm -1", "spec field switch_margin_mm must be >= 0, got -1.0"),
+    ("trial-peg-tilt", "trial --out {tmp}/t --peg-tilt-deg 50", "spec field peg_tilt_deg must be within (-45, 45), got 50.0"),
     ("trial-out-file", "trial --out {file} --scene plate", "exists and is not a directory"),
     ("trial-gain-set", "trial --out {tmp}/t --gain-set tuned", "unrecognized arguments: --gain-set"),
     ("trial-zero-md", "trial --out {tmp}/t --controller impedance --gains {zero_md}", "gains.md must be > 0"),

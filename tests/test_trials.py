@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import signal
@@ -15,6 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from analysis.logs import read_trial
+from controllers.model import fk
 from trials.batch import run_batch
 from trials.errors import BadInput
 from trials.rundir import read_index
@@ -22,6 +24,7 @@ from trials.params import TrialParams
 from trials.rundir import trial_is_complete, trial_paths
 from trials.runner import run_trial
 from trials.spec import SpecError, load, parse
+from trials.tasks import build
 
 SHORT = """
 [defaults]
@@ -76,6 +79,21 @@ def test_extra_grid_axes_join_the_trial_id():
     assert "plate-t3deg-hybrid_impedance-s0-frictionfalse" in ids
 
 
+def test_a_tilted_peg_is_a_label_axis_and_starts_and_stays_at_its_tilt():
+    """peg_tilt_deg joins the id as a label, not the condition; X_d's orientation and the arm's
+    initial pose are the tilt (0 by default: the paper's aligned peg)."""
+    spec = parse('[[grid]]\nscene = ["peg"]\ncontroller = ["impedance_inner"]\npeg_tilt_deg = [0.0, 2.0]\n')
+    trials = spec.trials()
+    assert [t.trial_id for t in trials] == ["peg-c0.5mm-impedance_inner-s0-peg_tilt_deg0",
+                                           "peg-c0.5mm-impedance_inner-s0-peg_tilt_deg2"]
+    for params in trials:
+        setup = build(params)
+        tilt = math.radians(params.peg_tilt_deg)
+        assert setup.start[2] == setup.end[2] == pytest.approx(tilt, abs=1e-12)
+        assert fk(setup.model, setup.q0)[2] == pytest.approx(tilt, abs=1e-9)
+    assert TrialParams().peg_tilt_deg == 0.0
+
+
 GRID = "[[grid]]\ncontroller = ['impedance_inner']\n"
 
 
@@ -88,6 +106,8 @@ GRID = "[[grid]]\ncontroller = ['impedance_inner']\n"
     ("[gains.pid]\nkp = 1.0\n", "gains.pid: controller must be one of"),
     ("[gains.hybrid_pf]\nkpff = 1.0\n[[grid]]\ncontroller = ['hybrid_pf']\n", "gains.kpff is not a gain"),
     ("[defaults]\nscene = 'plate'\ntilt_deg = 60.0\n" + GRID, "tilt_deg must be within"),
+    ("[defaults]\npeg_tilt_deg = -45.0\n" + GRID, "spec field peg_tilt_deg must be within .-45, 45., got -45.0"),
+    ("[defaults]\nswitch_margin_mm = -0.1\n" + GRID, "spec field switch_margin_mm must be >= 0, got -0.1"),
     ("seeds = [1]\n", "unknown top-level field 'seeds'"),
     ("[defaults\n", "not valid TOML"),
     ("[[grid]]\nscene = ['plate']\nclearance_mm = [1.0, 2.0]\n", "share the id"),

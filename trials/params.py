@@ -33,6 +33,8 @@ class TrialParams:
     clearance_mm: float = _param(0.5, "peg: bore diameter less the 30 mm peg's (Table 2: 10, 1, 0.5, 0.01)")
     misalignment_mm: float = _param(-14.0, "peg: offset of the desired path from the bore axis in Z (negative: below)")
     chamfer_mm: float = _param(15.0, "peg: size of the bore's entry chamfer")
+    peg_tilt_deg: float = _param(
+        0.0, "peg: the peg's desired and initial orientation about X, held by the laws (0: the paper's, aligned)")
     tilt_deg: float = _param(3.0, "plate: the plate's initial tilt relative to the wall")
     # 17.5 mm at 10 mm/s with 0.5 s ramps makes contact about 2 s after the start (section 3.2.2):
     # chosen to meet the paper's timing, so that result is calibrated too.
@@ -102,6 +104,8 @@ class TrialParams:
         for name in ("sensor_adc_bits", "sensor_dac_bits"):
             if not 0 <= getattr(self, name) <= 32:
                 raise ValueError(f"spec field {name} must be from 0 (none) to 32, got {getattr(self, name)!r}")
+        if not -45 < self.peg_tilt_deg < 45:
+            raise ValueError(f"spec field peg_tilt_deg must be within (-45, 45), got {self.peg_tilt_deg!r}")
         if self.sensor_delay_ticks < 0:
             raise ValueError(f"spec field sensor_delay_ticks must be >= 0, got {self.sensor_delay_ticks!r}")
         for name in ("substeps", "solver_iterations"):

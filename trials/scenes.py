@@ -9,9 +9,10 @@ does it with a scene of its own). The simulator is imported when a trial is buil
 is parsed.
 
 peg (section 3.2): the tool starts ``approach_mm`` before the bore's entry face, on a path
-``misalignment_mm`` off the bore axis in Z, and cruises along +Y at ``speed_mps`` to 0.5 mm short of
-the bottom. Y is position-controlled and Z force-controlled with F_d = 0 (comply laterally); theta
-is held. The contact surface is the bore's entry face (where the chamfer begins).
+``misalignment_mm`` off the bore axis in Z and tilted by ``peg_tilt_deg`` about X, and cruises along
++Y at ``speed_mps`` to 0.5 mm short of the bottom. Y is position-controlled and Z force-controlled
+with F_d = 0 (comply laterally); theta is held at the tilt. The contact surface is the bore's entry
+face (where the chamfer begins).
 plate (section 3.3): the plate, tilted by ``tilt_deg``, cruises along +Y onto the wall and its
 desired path continues ``press_mm`` past the face; Z is position-controlled, Y and theta force-
 controlled with F_d = (force_n, -, 0). The contact surface is the wall's face.
@@ -77,8 +78,8 @@ class PegInHole:
         return scene, peg_tool(scene.peg_diameter_mm)
 
     def path(self, params, scene):
-        z = scene.axis_z_m + params.misalignment_mm / 1000
-        return ([scene.entry_y_m - params.approach_mm / 1000, z, 0.0], [scene.bottom_y_m - BOTTOM_MARGIN_M, z, 0.0],
+        z, tilt = scene.axis_z_m + params.misalignment_mm / 1000, math.radians(params.peg_tilt_deg)
+        return ([scene.entry_y_m - params.approach_mm / 1000, z, tilt], [scene.bottom_y_m - BOTTOM_MARGIN_M, z, tilt],
                 [0.0, 0.0, 0.0])
 
     def task(self, params, scene):
