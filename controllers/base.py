@@ -38,8 +38,9 @@ class Task:
     ``force_axes``: the directions that are force-controlled once in contact (S = 0 there); the
     others stay position-controlled. Stiffness and impedance laws are compliant along them.
     ``approach_axis``: the direction (towards +) the tool moves in to make contact;
-    ``switch_start_m``: where along it the hybrid laws begin switching S (the nominal contact
-    location less a margin, which a real cell knows from its fixture; None: on contact only).
+    ``switch_start_m``: where along it the hybrid laws begin switching S (the contact surface less
+    a margin, which a real cell knows from its fixture; None: no switch, which the hybrid laws
+    refuse).
     ``sensor_range``: the wrist sensor's range per axis (N, N, N m), or None.
     """
 
