@@ -91,8 +91,8 @@ def switch_distance_mm(params: TrialParams, out) -> float:
 
 def test_the_switch_starts_the_same_distance_before_the_surface_on_both_scenes(tmp_path):
     """Short trials of each scene with switch_margin_mm = 3: the switch begins within one tick's
-    travel (at most 0.04 mm here) of 3 mm before the contact surface on both, the peg's included,
-    which used to switch on contact, past its entry face."""
+    travel (at most 0.04 mm here) of 3 mm before the contact surface on both; the peg's first
+    contact with the chamfer is 1.25 mm past its entry face, so switching on contact would not."""
     margin_mm = 3.0
     distances = {name: switch_distance_mm(TrialParams(**fields, switch_margin_mm=margin_mm), tmp_path / name)
                  for name, fields in SHORT_TRIALS.items()}
