@@ -33,6 +33,8 @@ class TrialParams:
     clearance_mm: float = _param(0.5, "peg: bore diameter less the 30 mm peg's (Table 2: 10, 1, 0.5, 0.01)")
     misalignment_mm: float = _param(-14.0, "peg: offset of the desired path from the bore axis in Z (negative: below)")
     chamfer_mm: float = _param(15.0, "peg: size of the bore's entry chamfer")
+    peg_tilt_deg: float = _param(
+        0.0, "peg: the peg's desired and initial orientation about X, held by the laws (0: the paper's, aligned)")
     tilt_deg: float = _param(3.0, "plate: the plate's initial tilt relative to the wall")
     # 17.5 mm at 10 mm/s with 0.5 s ramps makes contact about 2 s after the start (section 3.2.2):
     # chosen to meet the paper's timing, so that result is calibrated too.
@@ -40,6 +42,9 @@ class TrialParams:
     speed_mps: float = _param(0.01, "cruise speed of the desired path (0.5 s ramps)")
     press_mm: float = _param(15.0, "plate: how far X_d continues past the wall's face")
     force_n: float = _param(10.0, "plate: F_d along the push direction for the hybrid laws")
+    switch_margin_mm: float = _param(
+        5.0, "hybrid laws: the selection switch begins this far before the contact surface (the bore's entry "
+        "face, the wall) along the approach axis (chosen: the paper gives none)")
     hold_s: float = _param(1.0, "time the trial goes on after the desired path ends")
     friction: bool = _param(True, "joint friction (Coulomb with stiction, and viscous) in the plant")
     # 1e5 N/m: an aluminium peg and hole in a robotic insertion cell, the stiffest of the
@@ -92,13 +97,15 @@ class TrialParams:
                      "fault_limit_s", "protective_stop_s"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"spec field {name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("press_mm", "force_n", "env_stiffness_n_per_m", "env_damping_ratio", "env_mass_kg",
-                     "sensor_noise_n", "protective_stop_n"):
+        for name in ("press_mm", "force_n", "switch_margin_mm", "env_stiffness_n_per_m", "env_damping_ratio",
+                     "env_mass_kg", "sensor_noise_n", "protective_stop_n"):
             if getattr(self, name) < 0:
                 raise ValueError(f"spec field {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("sensor_adc_bits", "sensor_dac_bits"):
             if not 0 <= getattr(self, name) <= 32:
                 raise ValueError(f"spec field {name} must be from 0 (none) to 32, got {getattr(self, name)!r}")
+        if not -45 < self.peg_tilt_deg < 45:
+            raise ValueError(f"spec field peg_tilt_deg must be within (-45, 45), got {self.peg_tilt_deg!r}")
         if self.sensor_delay_ticks < 0:
             raise ValueError(f"spec field sensor_delay_ticks must be >= 0, got {self.sensor_delay_ticks!r}")
         for name in ("substeps", "solver_iterations"):
