@@ -33,7 +33,7 @@ from .params import FIELD_NAMES, TrialParams
 
 TOP_LEVEL = ("name", "description", "defaults", "gains", "gain_sets", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
-PRESETS = ("paper", "robustness", "sensitivity", "stiffness")
+PRESETS = ("paper", "claims", "robustness", "sensitivity", "stiffness")
 
 
 class SpecError(BadInput):
