@@ -254,6 +254,18 @@ def test_rrd_holds_the_documented_entities_every_tick_and_a_blueprint(recorded):
         assert count == (0 if path in static_only else N_TICKS), path
 
 
+def test_rrd_sim_time_is_the_logs_nanoseconds(recorded):
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    times = [chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
+             for chunk in RrdReader(recorded[1]).stream() if str(chunk.entity_path) == "/plots/force/fz"
+             and not chunk.is_static]
+    with open(recorded[0], "rb") as f:
+        logged = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=["/wrench"])]
+    assert sorted(t for chunk in times for t in chunk) == logged
+
+
 def test_files_keep_partial_names_until_finish(tmp_path, signals):
     ticks = make_ticks(signals)[:1200]  # two chunks written, 200 ticks buffered
     rec = TrialRecorder(tmp_path / "a.mcap", tmp_path / "a.rrd", METADATA, GEOMETRY,

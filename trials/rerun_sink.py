@@ -3,7 +3,7 @@
 One ``rr.RecordingStream("forcelab", recording_id=<trial_id>)`` per trial. Geometry is logged
 once (static); per-tick values arrive as one ``send_columns`` call per entity per chunk of
 ticks (never ``rr.log`` per tick), so a long trial streams chunk by chunk. Timeline:
-``sim_time`` (duration, seconds of simulation).
+``sim_time`` (duration: the log's integer nanoseconds of simulation, as in the MCAP).
 
 Entity paths (the same in every trial; world frame, SI units):
 
@@ -181,7 +181,9 @@ class RerunSink:
     def _send_block(rec: rr.RecordingStream, block: TickBlock) -> None:
         n = len(block.t)
         send = rec.send_columns
-        index = [rr.TimeColumn(TIMELINE, duration=block.t)]
+        # the log's integer nanoseconds: Rerun truncates float seconds to ns, 1 ns early half the time
+        t_ns = np.asarray(block.t_ns, dtype=np.int64).view("timedelta64[ns]")
+        index = [rr.TimeColumn(TIMELINE, duration=t_ns)]
 
         def series(entity: str, values: np.ndarray) -> None:
             k = values.shape[1]
@@ -210,7 +212,7 @@ class RerunSink:
              columns=rr.Arrows2D.columns(origins=block.ee[:, :2],
                                          vectors=block.contact[:, :2] * ARROW_M_PER_N))
         if block.joints_yz is not None:
-            arm_index = [rr.TimeColumn(TIMELINE, duration=block.t[block.joints_rows])]
+            arm_index = [rr.TimeColumn(TIMELINE, duration=t_ns[block.joints_rows])]
             send(ARM, indexes=arm_index, columns=rr.LineStrips2D.columns(strips=block.joints_yz))
 
     def finish(self) -> None:
