@@ -1,7 +1,7 @@
 """The ``forcelab`` command line.
 
     forcelab run [SPEC] --out RUNDIR [--workers N] [--executor local|ray] [--address A] [--force]
-                 [--spawn [--viewer-port P]] [--scale N]
+                 [--spawn [--viewer-port P]] [--scale N] [--recordings | --no-recordings]
     forcelab report RUNDIR
     forcelab tune CONTROLLER --out SPEC.toml [--scratch DIR] [--gains a,b] [--clearance-mm ...] ...
     forcelab trial --out DIR [--controller ID] [--scene peg|plate] [--clearance-mm X] ... (any trial field)
@@ -83,6 +83,10 @@ def _parser() -> argparse.ArgumentParser:
                      help=f"the live viewer's gRPC port, with --spawn (default {DEFAULT_VIEWER_PORT})")
     run.add_argument("--scale", type=_positive_int, default=1,
                      help="make a study N times denser: each grid's k seeds become k x N")
+    run.add_argument("--recordings", action=argparse.BooleanOptionalAction, default=None,
+                     help="write (or not) each trial's Rerun recording beside its log (default: the spec's "
+                          "recordings, true unless it says otherwise; a resumed run keeps the setting it started "
+                          "with)")
 
     tune = sub.add_parser("tune", help="search one controller's gains and write a spec comparing them with the defaults")
     tune.add_argument("controller", help="the controller id")
@@ -114,6 +118,8 @@ def _parser() -> argparse.ArgumentParser:
                            help=f"{FIELD_HELP[f.name]} (default {f.default!r})")
     trial.add_argument("--gains", dest="gains", type=_gains, default=None,
                        help='gain overrides as JSON, e.g. \'{"kd_compliant": [100, 100, 1]}\'')
+    trial.add_argument("--recordings", action=argparse.BooleanOptionalAction, default=True,
+                       help="write (or not) the trial's Rerun recording beside its log (default: write it)")
     return parser
 
 
@@ -148,7 +154,8 @@ def _run(args) -> int:
 
     try:
         summary = run_batch(spec, args.out, workers=args.workers, executor=args.executor, address=args.address,
-                            force=args.force, spawn=live, on_start=start, progress=progress)
+                            force=args.force, spawn=live, recordings=args.recordings, on_start=start,
+                            progress=progress)
     finally:
         for bar in bars:
             bar.close()
@@ -160,6 +167,8 @@ def _run(args) -> int:
           f"{summary.error} error, {summary.skipped} already done; {summary.wall_s:.1f} s")
     for trial_id, status, reason in summary.events:
         print(f"  {status} {trial_id}: {reason}")
+    if not summary.recordings:
+        print("forcelab run: no Rerun recordings written (recordings = false)")
     return EXIT_TRIAL_ERRORS if summary.error else EXIT_OK
 
 
@@ -178,7 +187,7 @@ def _trial(args) -> int:
     out = check_rundir(args.out)
     started = time.perf_counter()
     with RunLock(out):  # DIR may be a run directory another run is writing
-        row = run_trial(params, out)
+        row = run_trial(params, out, recording=args.recordings)
     reason = f" ({row['reason']})" if row["reason"] else ""
     print(f"forcelab trial {row['trial_id']}: {row['status']}{reason}; {row['sim_s']:.2f} s simulated in "
           f"{time.perf_counter() - started:.2f} s -> {out / 'trials'}")

@@ -45,6 +45,7 @@ SPECS = {
     "stop.toml": b"[defaults]\nprotective_stop_n = -5.0\n" + GRID.encode(),
     "short_path.toml": b"[defaults]\nscene = 'plate'\napproach_mm = 1.0\npress_mm = 1.0\n" + GRID.encode(),
     "other.toml": SHORT.replace("[1.0, 2.0]", "[3.0]").encode(),
+    "recordings.toml": b"recordings = 'yes'\n" + GRID.encode(),
 }
 
 # (case id, command line with {run}, {spec:NAME}, {file}, {tmp} placeholders, expected text)
@@ -72,6 +73,9 @@ CASES = [
     ("spec-gain-set", "run {spec:gain_set.toml} --out {run}", "gain_set 'tuned' is not defined"),
     ("spec-stop", "run {spec:stop.toml} --out {run}", "protective_stop_n must be >= 0, got -5.0"),
     ("spec-path", "run {spec:short_path.toml} --out {run}", "speed_mps 0.01 cannot be reached on a 2 mm path"),
+    ("spec-recordings", "run {spec:recordings.toml} --out {run}", "spec: recordings must be true or false, got 'yes'"),
+    ("recordings-value", "run {spec:short.toml} --out {run} --recordings=no", "--recordings/--no-recordings: ignored explicit argument 'no'"),
+    ("recordings-resume", "run {spec:short.toml} --out {run} --no-recordings", "--no-recordings: {run} was started with recordings = true"),
     ("out-file", "run {spec:short.toml} --out {file}", "exists and is not a directory"),
     ("out-under-file", "run {spec:short.toml} --out {file}/sub", "cannot create it"),
     ("out-other-spec", "run {spec:other.toml} --out {run}", "holds a run of a different spec"),
@@ -144,7 +148,7 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(case, template, messag
     err = capsys.readouterr().err
     assert status == 2, err
     assert len(err.strip().splitlines()) == 1, err
-    assert message in err, err
+    assert message.replace("{run}", str(workspace["run"])) in err, err
     if lock is not None:
         assert str(os.getpid()) in err  # the holder is named
     assert snapshot(workspace["tmp"]) == before

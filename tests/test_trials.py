@@ -197,6 +197,31 @@ def test_a_different_spec_is_refused_unless_forced(tmp_path):
     assert (summary.ok, summary.skipped) == (2, 0)
 
 
+def test_without_recordings_a_run_writes_the_same_logs_and_no_rrd_and_a_resume_keeps_it(tmp_path):
+    assert load("paper").recordings and not parse("recordings = false\n" + SHORT).recordings
+    spec = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
+    run_batch(spec, tmp_path / "with", workers=1)
+    summary = run_batch(spec, tmp_path / "without", workers=1, recordings=False)
+    assert not summary.recordings
+    out = tmp_path / "without"
+    ids = sorted(t.trial_id for t in spec.trials())
+    assert sorted(p.name for p in (out / "trials").iterdir()) == [f"{i}.mcap" for i in ids]
+    assert run_payloads(out) == run_payloads(tmp_path / "with")
+    assert parse((out / "spec.toml").read_text()).recordings is False  # what a resume reads
+    victim = trial_paths(out, ids[0])[0]
+    with open(victim, "r+b") as stream:
+        stream.truncate(victim.stat().st_size // 2)
+    summary = run_batch(spec, out, workers=1)  # the spec says nothing: the run's own setting holds
+    assert (summary.ok, summary.skipped, summary.recordings) == (1, 1, False)
+    assert not list((out / "trials").glob("*.rrd"))
+    with pytest.raises(BadInput, match="--recordings: .* was started with recordings = false"):
+        run_batch(spec, out, workers=1, recordings=True)
+    summary = run_batch(spec, out, workers=1, recordings=True, force=True)
+    assert summary.recordings and sorted(p.stem for p in (out / "trials").glob("*.rrd")) == ids
+    run_batch(spec, out, workers=1, recordings=False, force=True)  # no recording outlives its log
+    assert sorted(p.name for p in (out / "trials").iterdir()) == [f"{i}.mcap" for i in ids]
+
+
 def test_two_trials_through_the_ray_executor(tmp_path):
     pytest.importorskip("ray", reason="Ray is the optional executor: pip install 'forcelab[ray]'")
     spec = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))

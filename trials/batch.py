@@ -1,18 +1,20 @@
 """A batch: the run directory, what is already done, and the executors that run the rest.
 
-    RUNDIR/spec.toml               the spec that was run (as given)
+    RUNDIR/spec.toml               the spec that was run (as given, or re-written with the run's recordings)
     RUNDIR/index.parquet           one row per trial: trial_id, parameters, status, reason, times
-    RUNDIR/trials/<id>.mcap|.rrd   the logs, under their final names only when complete
+    RUNDIR/trials/<id>.mcap|.rrd   the logs (the .rrd if the spec's ``recordings``), under their final
+                                   names only when complete
 
 A run owns its directory while it runs (``RunLock``): a second run into it is refused, a lock left
 by a dead run is taken over. Resuming: a trial counts as done when its index row says ok or
 diverged and its log still reads to its summary (a truncated copy is not done); an ``error`` row is
 run again (the software may have been fixed). A different spec in an existing RUNDIR is refused
-unless ``force``, which removes the previous spec's trials. The index is rewritten atomically after
-every trial, so a killed batch loses at most the trials in flight. On Ctrl-C the workers are killed
-at once, the partial files they leave are removed, and any complete log that finished in the
-meantime is entered in the index from its own ``outcome`` record: every final-named log is in the
-index, and nothing partial carries a final name.
+unless ``force``, which removes the previous spec's trials. A resumed run keeps the ``recordings``
+setting it started with (RUNDIR/spec.toml): a ``recordings`` argument that contradicts it is refused.
+The index is rewritten atomically after every trial, so a killed batch loses at most the trials in
+flight. On Ctrl-C the workers are killed at once, the partial files they leave are removed, and any
+complete log that finished in the meantime is entered in the index from its own ``outcome`` record:
+every final-named log is in the index, and nothing partial carries a final name.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ class BatchSummary:
     diverged: int = 0
     error: int = 0
     removed: int = 0  # trials of a previous spec removed by --force
+    recordings: bool = True  # whether the trials write Rerun recordings (the run's setting)
     stale_lock: str | None = None  # the holder of a stale lock that was taken over
     wall_s: float = 0.0
     events: list = field(default_factory=list)  # (trial_id, status, reason) of every trial not ok
@@ -86,8 +89,11 @@ def _remove_trial_files(rundir: Path, keep: set[str]) -> int:
     return len(removed)
 
 
-def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], dict[str, dict], int]:
-    """Check RUNDIR against the spec; returns (trials to run, rows already done, trials removed)."""
+def prepare(rundir: Path, spec: Spec, force: bool, recordings: bool | None = None
+            ) -> tuple[list[TrialParams], dict[str, dict], int, bool]:
+    """Check RUNDIR against the spec; returns (trials to run, rows already done, trials removed,
+    whether they write recordings). ``recordings`` overrides the spec's setting when a run starts;
+    a resumed run keeps the one it started with, and refuses a ``recordings`` that contradicts it."""
     trials = spec.validate()
     wanted = {t.trial_id for t in trials}
     spec_path = rundir / SPEC
@@ -103,6 +109,13 @@ def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], d
             raise BadInput(f"--out {rundir}: holds a run of a different spec; use another --out or pass --force")
     elif previous_rows and not force:
         raise BadInput(f"--out {rundir}: holds an index but no spec.toml; use another --out or pass --force")
+    if same_spec and not force:
+        if recordings is not None and recordings != previous.recordings:
+            raise BadInput(f"--{'' if recordings else 'no-'}recordings: {rundir} was started with recordings = "
+                           f"{str(previous.recordings).lower()}; resume it without the flag, or pass --force")
+        spec = spec.with_recordings(previous.recordings)
+    elif recordings is not None:
+        spec = spec.with_recordings(recordings)
     removed = 0
     if force:
         removed = _remove_trial_files(rundir, wanted if same_spec else set())
@@ -120,22 +133,23 @@ def prepare(rundir: Path, spec: Spec, force: bool) -> tuple[list[TrialParams], d
         if trial_id in wanted and row.get("status") in ("ok", "diverged") and trial_is_complete(
                 trial_paths(rundir, trial_id)[0]):
             done[trial_id] = row
-    return [t for t in trials if t.trial_id not in done], done, removed
+    return [t for t in trials if t.trial_id not in done], done, removed, spec.recordings
 
 
-def _run_one(params: TrialParams, rundir: str, spawn: str | None) -> dict:
+def _run_one(params: TrialParams, rundir: str, recording: bool, spawn: str | None) -> dict:
     from .runner import run_trial  # in a worker: already imported by the fork server
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides about Ctrl-C
-    return run_trial(params, Path(rundir), spawn=spawn)
+    return run_trial(params, Path(rundir), recording=recording, spawn=spawn)
 
 
 def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor: str = "local",
               address: str | None = None, force: bool = False, spawn: str | None = None,
-              on_start=None, progress=None) -> BatchSummary:
+              recordings: bool | None = None, on_start=None, progress=None) -> BatchSummary:
     """Run every trial of ``spec`` not yet done in ``rundir``. ``on_start(summary)`` is called once
     the directory is checked and before the first trial, ``progress(row)`` after each.
-    ``spawn``: the URL of a live Rerun viewer to stream every trial to as well (None: none)."""
+    ``spawn``: the URL of a live Rerun viewer to stream every trial to as well (None: none).
+    ``recordings``: whether the trials write Rerun recordings (None: as the spec says; see ``prepare``)."""
     if executor not in EXECUTORS:
         raise BadInput(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
     if workers is not None and (isinstance(workers, bool) or workers < 1):
@@ -146,9 +160,9 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
         _check_ray_address(address)  # before the run directory is touched
     rundir = check_rundir(rundir)  # absolute: Ray workers run in directories of their own
     with RunLock(rundir) as lock:
-        todo, rows, removed = prepare(rundir, spec, force)
+        todo, rows, removed, recording = prepare(rundir, spec, force, recordings)
         summary = BatchSummary(total=len(todo) + len(rows), skipped=len(rows), removed=removed,
-                               stale_lock=lock.took_over)
+                               recordings=recording, stale_lock=lock.took_over)
         by_id = {t.trial_id: t for t in todo}
         started = time.perf_counter()
         written: list[str] = []  # trials entered in the index by this run
@@ -169,7 +183,7 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
         try:
             if todo:
                 runner = _run_ray if executor == "ray" else _run_local
-                runner(todo, rundir, workers or os.cpu_count() or 1, address, spawn, record)
+                runner(todo, rundir, workers or os.cpu_count() or 1, address, recording, spawn, record)
         finally:
             # an index with nothing new is left as it is (a run with every trial done writes nothing)
             if _reconcile(rundir, by_id, rows) or written or removed:
@@ -200,16 +214,16 @@ def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict
     return entered
 
 
-def _run_local(todo, rundir, workers, address, spawn, record) -> None:
+def _run_local(todo, rundir, workers, address, recording, spawn, record) -> None:
     if workers == 1:
         from .runner import run_trial
 
         for params in todo:
-            record(run_trial(params, rundir, spawn=spawn))
+            record(run_trial(params, rundir, recording=recording, spawn=spawn))
         return
     executor = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=pool.context())
     try:
-        pending = {executor.submit(_run_one, params, str(rundir), spawn) for params in todo}
+        pending = {executor.submit(_run_one, params, str(rundir), recording, spawn) for params in todo}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
@@ -240,7 +254,7 @@ def _check_ray_address(address: str) -> None:
         raise BadInput(f"--address {address}: no Ray cluster answers there ({reason})") from None
 
 
-def _run_ray(todo, rundir, workers, address, spawn, record) -> None:
+def _run_ray(todo, rundir, workers, address, recording, spawn, record) -> None:
     try:
         import ray
     except ImportError:
@@ -259,7 +273,7 @@ def _run_ray(todo, rundir, workers, address, spawn, record) -> None:
     remote = ray.remote(_run_one)
     refs = []
     try:
-        refs = [remote.remote(params, str(rundir), spawn) for params in todo]
+        refs = [remote.remote(params, str(rundir), recording, spawn) for params in todo]
         while refs:
             ready, refs = ray.wait(refs, num_returns=1)
             record(ray.get(ready[0]))

@@ -1,4 +1,4 @@
-"""One recorder per trial: ticks in, an MCAP log and a Rerun recording out.
+"""One recorder per trial: ticks in, an MCAP log and (unless its path is None) a Rerun recording out.
 
 Lifecycle::
 
@@ -81,7 +81,8 @@ class TrialRecorder:
     metadata: the trial's parameters, stored in the MCAP metadata record ``trial`` (each
         top-level value JSON-encoded); must hold ``trial_id``, also the Rerun recording id.
     geometry: ``{"environment": {name: [(y, z), ...]}}``, polygons drawn in the scene views.
-    spawn: the gRPC URL of a live Rerun viewer to stream to as well (None: none).
+    spawn: the gRPC URL of a live Rerun viewer to stream to as well (None: none), with or without
+        an ``rrd_path``.
     chunk_ticks: ticks per MCAP chunk and per Rerun send (also what a crash can lose).
     scene_every: the Foxglove arm is logged every scene_every-th tick (10 -> 100 Hz at 1 kHz).
     """
@@ -108,10 +109,10 @@ class TrialRecorder:
         self._mcap: McapSink | None = McapSink(partial_path(self.mcap_path), metadata,
                                                environment, scene_every=scene_every)
         self._rerun: RerunSink | None = None
-        if self.rrd_path is not None:
+        if self.rrd_path is not None or spawn is not None:
             try:
-                self._rerun = RerunSink(partial_path(self.rrd_path), trial_id, environment,
-                                        live=spawn)
+                self._rerun = RerunSink(None if self.rrd_path is None else partial_path(self.rrd_path),
+                                        trial_id, environment, live=spawn)
             except BaseException:
                 self.abort()
                 raise
@@ -165,6 +166,7 @@ class TrialRecorder:
             self._mcap.finish(outcome)
             if self._rerun is not None:
                 self._rerun.finish()
+            if self.rrd_path is not None:
                 os.replace(partial_path(self.rrd_path), self.rrd_path)
                 renamed_rrd = True
             os.replace(partial_path(self.mcap_path), self.mcap_path)

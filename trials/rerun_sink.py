@@ -115,17 +115,22 @@ def generate_blueprint(environment: Mapping[str, Sequence[Sequence[float]]]) -> 
 
 
 class RerunSink:
-    """Writes one trial's ``.rrd`` at ``path`` (the recorder's ``.partial`` name) and, with ``live``
-    (a viewer's gRPC URL), streams the same recording to that viewer. The live stream is a
-    recording of its own, so a viewer that goes away costs the live view only, never the file."""
+    """Writes one trial's ``.rrd`` at ``path`` (the recorder's ``.partial`` name; None: no file)
+    and, with ``live`` (a viewer's gRPC URL), streams the same recording to that viewer. The live
+    stream is a recording of its own, so a viewer that goes away costs the live view only, never
+    the file."""
 
-    def __init__(self, path: Path, trial_id: str,
+    def __init__(self, path: Path | None, trial_id: str,
                  environment: Mapping[str, Sequence[Sequence[float]]], *,
                  live: str | None = None) -> None:
-        self.path = Path(path)
+        if path is None and live is None:
+            raise ValueError("a RerunSink needs a path, a live viewer or both")
+        self.path = None if path is None else Path(path)
         blueprint = generate_blueprint(environment)
-        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
-        self.rec.save(self.path, default_blueprint=blueprint)
+        self.rec = None
+        if self.path is not None:
+            self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
+            self.rec.save(self.path, default_blueprint=blueprint)
         self.live = None
         if live is not None:
             self.live = rr.RecordingStream(APPLICATION_ID, recording_id=trial_id)
@@ -135,7 +140,7 @@ class RerunSink:
             self._log_static(rec, environment)
 
     def _streams(self) -> list[rr.RecordingStream]:
-        return [self.rec] if self.live is None else [self.rec, self.live]
+        return [rec for rec in (self.rec, self.live) if rec is not None]
 
     @staticmethod
     def _log_static(rec: rr.RecordingStream, environment: Mapping[str, Sequence[Sequence[float]]]) -> None:
@@ -218,13 +223,15 @@ class RerunSink:
     def finish(self) -> None:
         """Flush everything and close the file. ``flush()`` alone leaves the .rrd without its
         footer ("Missing RRD footer" from ``rerun rrd verify``); ``disconnect()`` writes it."""
-        self.rec.flush()
-        self.rec.disconnect()
+        if self.rec is not None:
+            self.rec.flush()
+            self.rec.disconnect()
         self._close_live()
 
     def close(self) -> None:
         """Stop logging (abort); the caller deletes the file."""
-        self.rec.disconnect()
+        if self.rec is not None:
+            self.rec.disconnect()
         self._close_live()
 
     def _close_live(self) -> None:

@@ -82,9 +82,11 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
     })
 
 
-def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, spawn: str | None = None) -> dict:
-    """Run one trial; with ``record`` its log goes to ``rundir/trials`` (and, with ``spawn``, a
-    viewer's gRPC URL, live to that viewer). Returns the index row:
+def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, recording: bool = True,
+              spawn: str | None = None) -> dict:
+    """Run one trial; with ``record`` its log goes to ``rundir/trials``, with ``recording`` its Rerun
+    recording beside it, and with ``spawn`` (a viewer's gRPC URL) the recording live to that viewer.
+    Returns the index row:
     trial_id, status (one of ``contract.vocabulary.OUTCOMES``), reason ('' when ok), stop_t_s (the simulation time
     of the event that ended a diverged trial, else None), wall_s, sim_s, ticks."""
     started = time.perf_counter()
@@ -98,7 +100,9 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
     if record:
         mcap_path, rrd_path = trial_paths(rundir, params.trial_id)
         mcap_path.parent.mkdir(parents=True, exist_ok=True)
-        recorder = TrialRecorder(mcap_path, rrd_path, trial_metadata(setup, controller.gains),
+        if not recording:  # a recording of an earlier run of this trial must not outlive that run's log
+            rrd_path.unlink(missing_ok=True)
+        recorder = TrialRecorder(mcap_path, rrd_path if recording else None, trial_metadata(setup, controller.gains),
                                  {"environment": setup.scene.polygons()}, spawn=spawn)
     count = 0
     reach_limit = sum(link.length_m for link in setup.arm.links) + setup.arm.tool.length_m + 0.1

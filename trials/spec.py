@@ -1,6 +1,7 @@
 """Specs: a TOML file of defaults and grid axes, expanded into the list of trials it names.
 
     name = "paper"                     # optional; description likewise
+    recordings = true                  # optional: write each trial's .rrd beside its .mcap (default)
     [defaults]                         # any TrialParams field
     seed = 0
     [gains.hybrid_pf]                  # gain overrides per controller id
@@ -31,7 +32,7 @@ from contract.vocabulary import CONTROLLER_IDS as CONTROLLERS
 from .errors import BadInput
 from .params import FIELD_NAMES, TrialParams
 
-TOP_LEVEL = ("name", "description", "defaults", "gains", "gain_sets", "grid")
+TOP_LEVEL = ("name", "description", "recordings", "defaults", "gains", "gain_sets", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
 PRESETS = ("paper", "robustness", "sensitivity", "stiffness")
 
@@ -49,6 +50,7 @@ class Spec:
     grids: tuple[dict, ...]
     text: str  # the TOML as given, kept for the run directory
     gain_sets: dict = field(default_factory=dict)  # name -> controller -> gain overrides
+    recordings: bool = True  # write each trial's Rerun recording; its log is written regardless
 
     def trials(self) -> list[TrialParams]:
         """The trials in deterministic order: grids in order, axes varied last-fastest. A trial an
@@ -116,12 +118,27 @@ class Spec:
             extra = [max(seeds) + 1 + i for i in range(len(seeds) * (n - 1))]
             grids.append({**grid, "seed": seeds + extra})
         name = f"{self.name}-x{n}"
-        data = {"name": name, "description": f"{self.description} (seeds x {n})",
-                "defaults": self.defaults, "gains": self.gains, "gain_sets": self.gain_sets, "grid": grids}
-        return Spec(name, data["description"], self.defaults, self.gains, tuple(grids), dumps(data), self.gain_sets)
+        description = f"{self.description} (seeds x {n})"
+        return Spec(name, description, self.defaults, self.gains, tuple(grids),
+                    dumps(self._data(name=name, description=description, grid=grids)), self.gain_sets,
+                    self.recordings)
+
+    def with_recordings(self, recordings: bool) -> "Spec":
+        """This spec with its ``recordings`` setting replaced (the ``--recordings`` flag); the text is
+        re-written when the setting changes, so RUNDIR/spec.toml records what the run does."""
+        if recordings == self.recordings:
+            return self
+        return replace(self, recordings=recordings, text=dumps(self._data(recordings=recordings)))
+
+    def _data(self, **changes) -> dict:
+        """The spec as ``dumps`` takes it."""
+        return {"name": self.name, "description": self.description, "recordings": self.recordings,
+                "defaults": self.defaults, "gains": self.gains, "gain_sets": self.gain_sets,
+                "grid": [dict(g) for g in self.grids], **changes}
 
     def canonical(self) -> dict:
-        """What makes two specs the same run: everything but the free-text name and description."""
+        """What makes two specs the same run: everything but the free-text name and description, and
+        ``recordings`` (which files a trial leaves, not what it does)."""
         return {"defaults": self.defaults, "gains": self.gains, "gain_sets": self.gain_sets,
                 "grids": [dict(g) for g in self.grids]}
 
@@ -145,7 +162,7 @@ def _toml_value(value) -> str:
 def dumps(data: dict) -> str:
     """A spec as TOML text (the subset specs use: scalars and lists of scalars in the top level,
     ``[defaults]``, ``[gains.<id>]`` and ``[[grid]]``); ``parse(dumps(d))`` gives d back."""
-    lines = [f"{k} = {_toml_value(data[k])}" for k in ("name", "description") if k in data]
+    lines = [f"{k} = {_toml_value(data[k])}" for k in ("name", "description", "recordings") if k in data]
     if data.get("defaults"):
         lines += ["", "[defaults]"] + [f"{k} = {_toml_value(v)}" for k, v in data["defaults"].items()]
     for controller, table in (data.get("gains") or {}).items():
@@ -166,6 +183,9 @@ def parse(text: str, source: str = "spec") -> Spec:
     for key in data:
         if key not in TOP_LEVEL:
             raise SpecError(f"spec: unknown top-level field {key!r}; known: {', '.join(TOP_LEVEL)}")
+    recordings = data.get("recordings", True)
+    if not isinstance(recordings, bool):
+        raise SpecError(f"spec: recordings must be true or false, got {recordings!r}")
     defaults = data.get("defaults", {})
     if not isinstance(defaults, dict):
         raise SpecError(f"spec: defaults must be a table, got {defaults!r}")
@@ -204,7 +224,7 @@ def parse(text: str, source: str = "spec") -> Spec:
             if controller not in CONTROLLERS or not isinstance(table, dict):
                 raise SpecError(f"spec: gain_sets.{set_name}.{controller}: controller must be one of {', '.join(CONTROLLERS)}")
     return Spec(str(data.get("name", source)), str(data.get("description", "")), defaults, gains,
-                tuple(grids), text, gain_sets)
+                tuple(grids), text, gain_sets, recordings)
 
 
 def load(spec: str | None) -> Spec:
