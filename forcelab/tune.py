@@ -136,7 +136,8 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
         gains = gains_at(problem, x)
         rundir = scratch / f"eval-{len(cache):04d}"
         spec = parse(spec_text(problem, gains, rundir.name), rundir.name)
-        run_batch(spec, rundir, workers=min(workers or 2, n_trials), force=True)
+        # read for their metrics only: no recordings (forcelab view derives one from a kept log)
+        run_batch(spec, rundir, workers=min(workers or 2, n_trials), force=True, recordings=False)
         value = objective(compute_metrics(rundir, workers=1).to_dicts(), problem.time_limit_s)
         cache[key] = value
         history.append((list(key), value))
