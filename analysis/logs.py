@@ -9,7 +9,9 @@
   ``name`` of k numbers becomes k columns ``name0 .. name{k-1}``: ``/joint_state`` has
   ``q0 q1 q2 qd0 qd1 qd2 tau0 tau1 tau2 tau_friction0 tau_friction1 tau_friction2``,
   ``/selection`` has ``s0 s1 s2`` (over y, z, theta). Fields beyond DESIGN's are kept by the
-  same rules. Other topics (``/scene``, Foxglove's) are not decoded unless asked for.
+  same rules. ``/scene`` (Foxglove's) is decoded only when asked for, as the lines it draws: one
+  row per line of each entity of each message, columns ``t``, ``entity`` (``arm``,
+  ``environment/<name>``) and ``y``, ``z`` (lists of the line's points in world Y, Z [m]).
 - ``metadata``: the ``trial`` metadata record, each value decoded from its JSON text.
 - ``outcome``: the ``outcome`` metadata record the runner writes as the trial ends (``status``
   ok | diverged, ``reason``, ``stop_t_s``, ``ticks``), or None for a log that was cut short.
@@ -34,6 +36,7 @@ from __future__ import annotations
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import IO, Any
 
@@ -46,7 +49,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, DataEnd, Message, Metadata
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
-from contract.topics import TOPIC_FIELDS
+from contract.topics import SCENE, TOPIC_FIELDS
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_RECORD = "trial"
@@ -295,6 +298,40 @@ def _frame(topic: str, times: list[int], payloads: list[bytes], problems: list[s
     return frame
 
 
+def _number(value: Any) -> float:
+    """A JSON number as float; null (a non-finite value, as written) as NaN."""
+    return float("nan") if value is None else float(value)
+
+
+def _scene_frame(times: list[int], payloads: list[bytes], problems: list[str]) -> pl.DataFrame | None:
+    """``/scene`` as the lines it draws (see the module docstring). Foxglove's point (x, y, z) is
+    forcelab's (Y, Z) = (y, z) at x = 0 (docs/log-format.md)."""
+    rows, ok = _decode_rows(SCENE, payloads, problems)
+    t, entity, ys, zs = [], [], [], []
+    skipped = 0
+    for ns, row in zip(np.asarray(times, dtype=np.int64)[ok].tolist(), rows):
+        try:
+            lines = [(str(item["id"]), line["points"]) for item in row["entities"] for line in item["lines"]]
+            points = [([_number(p["y"]) for p in pts], [_number(p["z"]) for p in pts]) for _, pts in lines]
+        except (KeyError, TypeError, ValueError):
+            skipped += 1
+            continue
+        for (name, _), (y, z) in zip(lines, points):
+            t.append(ns / 1e9)
+            entity.append(name)
+            ys.append(y)
+            zs.append(z)
+    if skipped:
+        problems.append(f"topic {SCENE}: {skipped} of {len(rows)} messages are not scene updates of "
+                        "lines; skipped")
+    if not t:
+        return None
+    frame = pl.DataFrame([pl.Series("t", t, dtype=pl.Float64), pl.Series("entity", entity, dtype=pl.Utf8),
+                          pl.Series("y", ys, dtype=pl.List(pl.Float64)),
+                          pl.Series("z", zs, dtype=pl.List(pl.Float64))])
+    return frame.sort("t", maintain_order=True)
+
+
 def _metadata(records: dict[str, dict[str, str]], name: str, problems: list[str]) -> dict[str, Any] | None:
     record = records.get(name)
     if record is None:
@@ -367,7 +404,8 @@ def read_trial(path: str | Path, topics: Iterable[str] | None = None) -> TrialLo
         if encoding != "json":
             problems.append(f"topic {topic}: message encoding {encoding!r}, not json; skipped")
             continue
-        frame = _frame(topic, collected.times[topic], collected.payloads[topic], problems)
+        decode = _scene_frame if topic == SCENE else partial(_frame, topic)
+        frame = decode(collected.times[topic], collected.payloads[topic], problems)
         if frame is not None:
             frames[topic] = frame
     metadata = _metadata(collected.metadata, METADATA_RECORD, problems)

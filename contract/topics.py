@@ -56,6 +56,9 @@ TOPIC_FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 FOXGLOVE_FRAME = "world"
+#: The ``/scene`` entity that draws the arm (base, joints, flange, TCP); the environment's are
+#: ``environment/<polygon name>``.
+SCENE_ARM = "arm"
 
 
 def _number(description: str) -> dict[str, Any]:

@@ -216,6 +216,19 @@ def test_foxglove_scene_draws_environment_once_and_the_arm_at_100_hz(recorded, s
         assert points == [tuple(p) for p in signals["joints_yz"][10 * k].tolist()]
 
 
+def test_the_reader_gives_the_scene_as_the_lines_it_draws(recorded, signals):
+    log = read_trial(recorded[0], topics=["/scene"])
+    assert not log.problems
+    scene = log.topics["/scene"]
+    environment = scene.filter((pl.col("t") == 0.0) & pl.col("entity").str.starts_with("environment/"))
+    assert {row["entity"]: list(zip(row["y"], row["z"])) for row in environment.to_dicts()} == {
+        f"environment/{name}": [tuple(v) for v in vertices] for name, vertices in GEOMETRY["environment"].items()}
+    arm = scene.filter(scene["entity"] == "arm")
+    assert arm["t"].to_list() == [round(10 * k * 1e-3 * 1e9) / 1e9 for k in range(N_TICKS // 10)]
+    drawn = np.stack([np.column_stack(yz) for yz in zip(arm["y"].to_list(), arm["z"].to_list())])
+    assert np.array_equal(drawn, signals["joints_yz"][::10])
+
+
 def test_rrd_passes_rerun_verify(recorded):
     cli = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not Path(cli).exists():

@@ -233,7 +233,7 @@ def environment_scene(environment: Mapping[str, Sequence[Sequence[float]]]) -> b
 def arm_scene(ns: int, joints_yz: Sequence[Sequence[float]]) -> bytes:
     """SceneUpdate replacing entity ``arm``: a line strip base -> joints -> flange -> TCP."""
     return orjson.dumps({"deletions": [], "entities": [
-        _entity(ns, "arm", [_line(LINE_STRIP, joints_yz, ARM_COLOR, 4.0)])]})
+        _entity(ns, tp.SCENE_ARM, [_line(LINE_STRIP, joints_yz, ARM_COLOR, 4.0)])]})
 
 
 class McapSink:
