@@ -2,6 +2,7 @@
 
     forcelab run [SPEC] --out RUNDIR [--workers N] [--executor local|ray] [--address A] [--force]
                  [--spawn [--viewer-port P]] [--scale N] [--recordings | --no-recordings]
+    forcelab view RUNDIR TRIAL_ID | LOG.mcap [--force] [--spawn [--viewer-port P]]
     forcelab report RUNDIR
     forcelab tune CONTROLLER --out SPEC.toml [--scratch DIR] [--gains a,b] [--clearance-mm ...] ...
     forcelab trial --out DIR [--controller ID] [--scene peg|plate] [--clearance-mm X] ... (any trial field)
@@ -62,6 +63,12 @@ def _gains(text: str) -> dict:
     return value
 
 
+def _viewer_flags(parser: argparse.ArgumentParser, spawn_help: str) -> None:
+    parser.add_argument("--spawn", action="store_true", help=spawn_help)
+    parser.add_argument("--viewer-port", type=_positive_int, default=DEFAULT_VIEWER_PORT,
+                        help=f"the viewer's gRPC port, with --spawn (default {DEFAULT_VIEWER_PORT})")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="forcelab", description="Force-controlled peg-in-hole and contact-stability trials.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -77,16 +84,13 @@ def _parser() -> argparse.ArgumentParser:
                      help="HOST:PORT of an existing Ray cluster (with --executor ray; default: a new local one)")
     run.add_argument("--force", action="store_true",
                      help="run again from scratch, removing the trials of whatever spec RUNDIR held")
-    run.add_argument("--spawn", action="store_true",
-                     help="also stream each trial live to a Rerun viewer (started if none is listening)")
-    run.add_argument("--viewer-port", type=_positive_int, default=DEFAULT_VIEWER_PORT,
-                     help=f"the live viewer's gRPC port, with --spawn (default {DEFAULT_VIEWER_PORT})")
+    _viewer_flags(run, "also stream each trial live to a Rerun viewer (started if none is listening)")
     run.add_argument("--scale", type=_positive_int, default=1,
                      help="make a study N times denser: each grid's k seeds become k x N")
     run.add_argument("--recordings", action=argparse.BooleanOptionalAction, default=None,
                      help="write (or not) each trial's Rerun recording beside its log (default: the spec's "
                           "recordings, true unless it says otherwise; a resumed run keeps the setting it started "
-                          "with)")
+                          "with); forcelab view derives one later from the log")
 
     tune = sub.add_parser("tune", help="search one controller's gains and write a spec comparing them with the defaults")
     tune.add_argument("controller", help="the controller id")
@@ -104,6 +108,14 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--maxiter", type=int, default=2, help="differential evolution generations (>= 0)")
     tune.add_argument("--seed", type=int, default=0, help="the optimiser's seed (the trials use seed 0)")
     tune.add_argument("--workers", type=_positive_int, default=None, help="parallel trials per candidate")
+
+    view = sub.add_parser("view", help="a trial's Rerun recording, derived from its log if it has none, "
+                                       "and with --spawn opened in a viewer")
+    view.add_argument("log", type=Path, help="a run directory (then TRIAL_ID), or a trial's .mcap log")
+    view.add_argument("trial_id", nargs="?", default=None, help="the trial, in a run directory")
+    view.add_argument("--force", action="store_true",
+                      help="derive the recording again from the log, replacing the one beside it")
+    _viewer_flags(view, "open the recording in a Rerun viewer (the one listening on --viewer-port, or a new one)")
 
     report = sub.add_parser("report", help="metrics and the report of a run directory")
     report.add_argument("rundir", type=Path, help="a run directory written by forcelab run")
@@ -168,7 +180,8 @@ def _run(args) -> int:
     for trial_id, status, reason in summary.events:
         print(f"  {status} {trial_id}: {reason}")
     if not summary.recordings:
-        print("forcelab run: no Rerun recordings written (recordings = false)")
+        print(f"forcelab run: no Rerun recordings written (recordings = false); forcelab view {args.out} TRIAL_ID "
+              "derives one from its log")
     return EXIT_TRIAL_ERRORS if summary.error else EXIT_OK
 
 
@@ -232,6 +245,61 @@ def _tune(args) -> int:
     return EXIT_OK
 
 
+def _view_log(args) -> Path:
+    """The .mcap that ``forcelab view``'s arguments name."""
+    from contract.files import MCAP_SUFFIX, TRIALS
+
+    if args.log.is_dir():
+        if args.trial_id is None:
+            raise BadInput(f"{args.log}: a run directory; name the trial too (forcelab view RUNDIR TRIAL_ID)")
+        if Path(args.trial_id).name != args.trial_id or args.trial_id.startswith("."):
+            raise BadInput(f"TRIAL_ID {args.trial_id!r}: not a trial id")
+        mcap = args.log / TRIALS / f"{args.trial_id}{MCAP_SUFFIX}"
+        if not mcap.is_file():
+            raise BadInput(f"{args.log}: no log of trial {args.trial_id!r} ({mcap} does not exist)")
+        return mcap
+    if not args.log.exists():
+        raise BadInput(f"{args.log}: no such run directory or log")
+    if args.trial_id is not None:
+        raise BadInput(f"TRIAL_ID {args.trial_id!r}: only with a run directory, not with the log {args.log}")
+    if args.log.suffix != MCAP_SUFFIX:
+        raise BadInput(f"{args.log}: not a .mcap log (nor a run directory)")
+    return args.log
+
+
+def _view(args) -> int:
+    from analysis.logs import LogError
+
+    from .recording import derive_recording, recording_path
+
+    mcap = _view_log(args)
+    rrd = recording_path(mcap)
+    write = args.force or not rrd.exists()
+    if not write:
+        print(f"forcelab view: {rrd} exists, kept (--force derives it again from the log)")
+    live = None
+    if args.spawn:
+        from .viewer import ensure_viewer
+
+        live = ensure_viewer(args.viewer_port)
+    if not (write or live):
+        return EXIT_OK
+    started = time.perf_counter()
+    try:
+        derived = derive_recording(mcap, write=write, force=args.force, live=live)
+    except (LogError, ValueError) as error:
+        raise BadInput(f"{error}") from None
+    except FileExistsError:
+        raise BadInput(f"{rrd}: written meanwhile by another process; kept (--force replaces it)") from None
+    except OSError as error:
+        raise BadInput(f"{rrd}: cannot write it ({error.strerror})") from None
+    for problem in derived.problems:
+        print(f"forcelab view: note: {problem}")
+    done = " and ".join(([f"{rrd} written"] if write else []) + ([f"sent to the viewer at {live}"] if live else []))
+    print(f"forcelab view: {done}, {derived.ticks} ticks from the log in {time.perf_counter() - started:.2f} s")
+    return EXIT_OK
+
+
 def _report(args) -> int:
     from analysis.report import main as report_main
 
@@ -244,7 +312,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:  # --help (0) or a malformed command line (2, already said)
         return int(done.code or 0)
     try:
-        return {"run": _run, "trial": _trial, "report": _report, "tune": _tune}[args.command](args)
+        return {"run": _run, "trial": _trial, "view": _view, "report": _report, "tune": _tune}[args.command](args)
     except BadInput as error:
         print(f"forcelab {args.command}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -1,8 +1,10 @@
-"""A live Rerun viewer for ``forcelab run --spawn``: found listening, or started, before any trial.
+"""A Rerun viewer for ``forcelab run --spawn`` and ``forcelab view --spawn``: found listening, or
+started, before any trial or recording is sent to it.
 
-The trials stream to the viewer's gRPC server at ``rerun+http://127.0.0.1:PORT/proxy``. A viewer
-that cannot be reached is a one-line error before the run starts, never a hang in the workers:
-a viewer needs a display (or use ``rerun --serve-web`` and a browser, or ``rerun --serve-grpc``).
+The trials, or a recording derived from a log, stream to the viewer's gRPC server at
+``rerun+http://127.0.0.1:PORT/proxy``. A viewer that cannot be reached is a one-line error
+before the run starts, never a hang in the workers: a viewer needs a display (or use
+``rerun --serve-web`` and a browser, or ``rerun --serve-grpc``).
 """
 
 from __future__ import annotations

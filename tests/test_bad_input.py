@@ -91,6 +91,14 @@ CASES = [
     ("trial-zero-md", "trial --out {tmp}/t --controller impedance --gains {zero_md}", "gains.md must be > 0"),
     ("trial-gains-json", "trial --out {tmp}/t --gains nope", "--gains: must be a JSON object of gain names"),
     ("trial-boolean", "trial --out {tmp}/t --friction maybe", "expected true or false, got 'maybe'"),
+    ("view-missing", "view {tmp}/nowhere", "{tmp}/nowhere: no such run directory or log"),
+    ("view-no-trial-id", "view {run}", "a run directory; name the trial too"),
+    ("view-unknown-trial", "view {run} plate-t9deg-impedance_inner-s0", "no log of trial 'plate-t9deg-impedance_inner-s0'"),
+    ("view-trial-id-path", "view {run} ../../notes", "TRIAL_ID '../../notes': not a trial id"),
+    ("view-not-mcap", "view {file}", "not a .mcap log (nor a run directory)"),
+    ("view-log-and-id", "view {tmp}/fake.mcap plate-t1deg-impedance_inner-s0", "only with a run directory"),
+    ("view-not-a-log", "view {tmp}/fake.mcap", "fake.mcap: not an MCAP file (bad magic bytes)"),
+    ("view-port", "view {run} plate-t1deg-impedance_inner-s0 --spawn --viewer-port 0", "--viewer-port: must be an integer >= 1, got 0"),
     ("report-missing", "report {tmp}/nowhere", "no such run directory"),
     ("report-file", "report {file}", "not a directory"),
     ("tune-controller", "tune pid --out {tmp}/g.toml", "controller must be one of"),
@@ -107,6 +115,7 @@ def workspace(tmp_path_factory) -> dict[str, Path]:
     for name, data in SPECS.items():
         (tmp / name).write_bytes(data)
     (tmp / "notes.txt").write_text("not a run directory\n")
+    (tmp / "fake.mcap").write_text("not a log\n")
     run = tmp / "run"
     summary = run_batch(parse(SHORT), run, workers=1)
     assert summary.ok == 2
@@ -148,7 +157,7 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(case, template, messag
     err = capsys.readouterr().err
     assert status == 2, err
     assert len(err.strip().splitlines()) == 1, err
-    assert message.replace("{run}", str(workspace["run"])) in err, err
+    assert message.replace("{run}", str(workspace["run"])).replace("{tmp}", str(workspace["tmp"])) in err, err
     if lock is not None:
         assert str(os.getpid()) in err  # the holder is named
     assert snapshot(workspace["tmp"]) == before

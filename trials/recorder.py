@@ -37,7 +37,9 @@ from .mcap_sink import McapSink
 from .rerun_sink import RerunSink
 from .ticks import Tick, TickBlock
 
-__all__ = ["Tick", "TickBlock", "TrialRecorder", "partial_path"]
+__all__ = ["CHUNK_TICKS", "Tick", "TickBlock", "TrialRecorder", "partial_path"]
+
+CHUNK_TICKS = 1000  # ticks per MCAP chunk and per Rerun send: 1 s of simulation
 
 
 @contextmanager
@@ -88,7 +90,7 @@ class TrialRecorder:
     """
 
     def __init__(self, mcap_path: Path, rrd_path: Path | None, metadata: Mapping[str, Any],
-                 geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = 1000,
+                 geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = CHUNK_TICKS,
                  scene_every: int = ARM_EVERY_TICKS) -> None:
         trial_id = metadata.get("trial_id")
         if not isinstance(trial_id, str) or not trial_id:
