@@ -1,7 +1,7 @@
 """The run directory's layout and the two ways its files are touched safely.
 
     RUNDIR/spec.toml, RUNDIR/index.parquet, RUNDIR/metrics.parquet, RUNDIR/report/, RUNDIR/.lock
-    RUNDIR/trials/<trial_id>.mcap and .rrd, written as <name>.partial until complete
+    RUNDIR/trials/<trial_id>.mcap and (if recorded or derived) .rrd, written as <name>.partial until complete
 """
 
 from __future__ import annotations

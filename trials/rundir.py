@@ -5,7 +5,7 @@ simulation.
     RUNDIR/spec.toml                the spec that was run
     RUNDIR/index.parquet            one row per trial (replaced atomically, read through a handle)
     RUNDIR/trials/<trial_id>.mcap   the log, the source of truth (under this name only when complete)
-    RUNDIR/trials/<trial_id>.rrd    its Rerun recording
+    RUNDIR/trials/<trial_id>.rrd    its Rerun recording, if the run has recordings (or one was derived)
     RUNDIR/.lock                    held by the run writing here: its PID and host
 """
 
