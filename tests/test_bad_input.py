@@ -46,6 +46,7 @@ SPECS = {
     "stop.toml": b"[defaults]\nprotective_stop_n = -5.0\n" + GRID.encode(),
     "short_path.toml": b"[defaults]\nscene = 'plate'\napproach_mm = 1.0\npress_mm = 1.0\n" + GRID.encode(),
     "other.toml": SHORT.replace("[1.0, 2.0]", "[3.0]").encode(),
+    "recordings.toml": b"recordings = 'yes'\n" + GRID.encode(),
 }
 
 # (case id, command line with {run}, {spec:NAME}, {file}, {tmp} placeholders, expected text)
@@ -74,6 +75,9 @@ CASES = [
     ("spec-gain-set", "run {spec:gain_set.toml} --out {run}", "gain_set 'tuned' is not defined"),
     ("spec-stop", "run {spec:stop.toml} --out {run}", "protective_stop_n must be >= 0, got -5.0"),
     ("spec-path", "run {spec:short_path.toml} --out {run}", "speed_mps 0.01 cannot be reached on a 2 mm path"),
+    ("spec-recordings", "run {spec:recordings.toml} --out {run}", "spec: recordings must be true or false, got 'yes'"),
+    ("recordings-value", "run {spec:short.toml} --out {run} --recordings=no", "--recordings/--no-recordings: ignored explicit argument 'no'"),
+    ("recordings-resume", "run {spec:short.toml} --out {run} --no-recordings", "--no-recordings: {run} was started with recordings = true"),
     ("out-file", "run {spec:short.toml} --out {file}", "exists and is not a directory"),
     ("out-under-file", "run {spec:short.toml} --out {file}/sub", "cannot create it"),
     ("out-other-spec", "run {spec:other.toml} --out {run}", "holds a run of a different spec"),
@@ -91,6 +95,14 @@ CASES = [
     ("trial-zero-md", "trial --out {tmp}/t --controller impedance --gains {zero_md}", "gains.md must be > 0"),
     ("trial-gains-json", "trial --out {tmp}/t --gains nope", "--gains: must be a JSON object of gain names"),
     ("trial-boolean", "trial --out {tmp}/t --friction maybe", "expected true or false, got 'maybe'"),
+    ("view-missing", "view {tmp}/nowhere", "{tmp}/nowhere: no such run directory or log"),
+    ("view-no-trial-id", "view {run}", "a run directory; name the trial too"),
+    ("view-unknown-trial", "view {run} plate-t9deg-impedance_inner-s0", "no log of trial 'plate-t9deg-impedance_inner-s0'"),
+    ("view-trial-id-path", "view {run} ../../notes", "TRIAL_ID '../../notes': not a trial id"),
+    ("view-not-mcap", "view {file}", "not a .mcap log (nor a run directory)"),
+    ("view-log-and-id", "view {tmp}/fake.mcap plate-t1deg-impedance_inner-s0", "only with a run directory"),
+    ("view-not-a-log", "view {tmp}/fake.mcap", "fake.mcap: not an MCAP file (bad magic bytes)"),
+    ("view-port", "view {run} plate-t1deg-impedance_inner-s0 --spawn --viewer-port 0", "--viewer-port: must be an integer >= 1, got 0"),
     ("report-missing", "report {tmp}/nowhere", "no such run directory"),
     ("report-file", "report {file}", "not a directory"),
     ("tune-controller", "tune pid --out {tmp}/g.toml", "controller must be one of"),
@@ -107,6 +119,7 @@ def workspace(tmp_path_factory) -> dict[str, Path]:
     for name, data in SPECS.items():
         (tmp / name).write_bytes(data)
     (tmp / "notes.txt").write_text("not a run directory\n")
+    (tmp / "fake.mcap").write_text("not a log\n")
     run = tmp / "run"
     summary = run_batch(parse(SHORT), run, workers=1)
     assert summary.ok == 2
@@ -148,7 +161,7 @@ def test_bad_input_is_one_line_exit_2_and_changes_nothing(case, template, messag
     err = capsys.readouterr().err
     assert status == 2, err
     assert len(err.strip().splitlines()) == 1, err
-    assert message in err, err
+    assert message.replace("{run}", str(workspace["run"])).replace("{tmp}", str(workspace["tmp"])) in err, err
     if lock is not None:
         assert str(os.getpid()) in err  # the holder is named
     assert snapshot(workspace["tmp"]) == before

@@ -216,6 +216,19 @@ def test_foxglove_scene_draws_environment_once_and_the_arm_at_100_hz(recorded, s
         assert points == [tuple(p) for p in signals["joints_yz"][10 * k].tolist()]
 
 
+def test_the_reader_gives_the_scene_as_the_lines_it_draws(recorded, signals):
+    log = read_trial(recorded[0], topics=["/scene"])
+    assert not log.problems
+    scene = log.topics["/scene"]
+    environment = scene.filter((pl.col("t") == 0.0) & pl.col("entity").str.starts_with("environment/"))
+    assert {row["entity"]: list(zip(row["y"], row["z"])) for row in environment.to_dicts()} == {
+        f"environment/{name}": [tuple(v) for v in vertices] for name, vertices in GEOMETRY["environment"].items()}
+    arm = scene.filter(scene["entity"] == "arm")
+    assert arm["t"].to_list() == [round(10 * k * 1e-3 * 1e9) / 1e9 for k in range(N_TICKS // 10)]
+    drawn = np.stack([np.column_stack(yz) for yz in zip(arm["y"].to_list(), arm["z"].to_list())])
+    assert np.array_equal(drawn, signals["joints_yz"][::10])
+
+
 def test_rrd_passes_rerun_verify(recorded):
     cli = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not Path(cli).exists():
@@ -252,6 +265,18 @@ def test_rrd_holds_the_documented_entities_every_tick_and_a_blueprint(recorded):
                    "/scene/world/environment/lower_wall"}
     for path, count in rows.items():
         assert count == (0 if path in static_only else N_TICKS), path
+
+
+def test_rrd_sim_time_is_the_logs_nanoseconds(recorded):
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    times = [chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_pylist()
+             for chunk in RrdReader(recorded[1]).stream() if str(chunk.entity_path) == "/plots/force/fz"
+             and not chunk.is_static]
+    with open(recorded[0], "rb") as f:
+        logged = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=["/wrench"])]
+    assert sorted(t for chunk in times for t in chunk) == logged
 
 
 def test_files_keep_partial_names_until_finish(tmp_path, signals):

@@ -1,4 +1,4 @@
-"""One recorder per trial: ticks in, an MCAP log and a Rerun recording out.
+"""One recorder per trial: ticks in, an MCAP log and (unless its path is None) a Rerun recording out.
 
 Lifecycle::
 
@@ -37,7 +37,9 @@ from .mcap_sink import McapSink
 from .rerun_sink import RerunSink
 from .ticks import Tick, TickBlock
 
-__all__ = ["Tick", "TickBlock", "TrialRecorder", "partial_path"]
+__all__ = ["CHUNK_TICKS", "Tick", "TickBlock", "TrialRecorder", "partial_path"]
+
+CHUNK_TICKS = 1000  # ticks per MCAP chunk and per Rerun send: 1 s of simulation
 
 
 @contextmanager
@@ -81,13 +83,14 @@ class TrialRecorder:
     metadata: the trial's parameters, stored in the MCAP metadata record ``trial`` (each
         top-level value JSON-encoded); must hold ``trial_id``, also the Rerun recording id.
     geometry: ``{"environment": {name: [(y, z), ...]}}``, polygons drawn in the scene views.
-    spawn: the gRPC URL of a live Rerun viewer to stream to as well (None: none).
+    spawn: the gRPC URL of a live Rerun viewer to stream to as well (None: none), with or without
+        an ``rrd_path``.
     chunk_ticks: ticks per MCAP chunk and per Rerun send (also what a crash can lose).
     scene_every: the Foxglove arm is logged every scene_every-th tick (10 -> 100 Hz at 1 kHz).
     """
 
     def __init__(self, mcap_path: Path, rrd_path: Path | None, metadata: Mapping[str, Any],
-                 geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = 1000,
+                 geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = CHUNK_TICKS,
                  scene_every: int = ARM_EVERY_TICKS) -> None:
         trial_id = metadata.get("trial_id")
         if not isinstance(trial_id, str) or not trial_id:
@@ -108,10 +111,10 @@ class TrialRecorder:
         self._mcap: McapSink | None = McapSink(partial_path(self.mcap_path), metadata,
                                                environment, scene_every=scene_every)
         self._rerun: RerunSink | None = None
-        if self.rrd_path is not None:
+        if self.rrd_path is not None or spawn is not None:
             try:
-                self._rerun = RerunSink(partial_path(self.rrd_path), trial_id, environment,
-                                        live=spawn)
+                self._rerun = RerunSink(None if self.rrd_path is None else partial_path(self.rrd_path),
+                                        trial_id, environment, live=spawn)
             except BaseException:
                 self.abort()
                 raise
@@ -165,6 +168,7 @@ class TrialRecorder:
             self._mcap.finish(outcome)
             if self._rerun is not None:
                 self._rerun.finish()
+            if self.rrd_path is not None:
                 os.replace(partial_path(self.rrd_path), self.rrd_path)
                 renamed_rrd = True
             os.replace(partial_path(self.mcap_path), self.mcap_path)
