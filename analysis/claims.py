@@ -19,17 +19,18 @@ noise, the switch margin, the believed model, the gains). A *condition* is (scen
 on the peg and (scene, tilt_deg) on the plate. Values that are null (the metric does not apply,
 or could not be computed) take no part.
 
-Seeds: a condition's value is the median over its seeds, shown with the seeds' range. With n >= 5
-seeds the range [min, max] is a confidence interval of the median of at least 1 - 2^(1-n) (94 %
-at 5: order statistics, no distribution assumed). A "larger" relation must hold between the
-medians *and* between the ranges (the larger's min beyond the smaller's max times the margin), so
-a difference inside the seeds' spread is not evidence; "similar" is judged on the medians.
+Seeds: a condition's value is the median over its seeds, shown with its order-statistics
+confidence interval (``studies.median_interval``: 95 % where the seeds allow it, else [min, max],
+whose coverage is 1 - 2^(1-n): 94 % at 5 seeds; no distribution assumed). A "larger" relation must
+hold between the medians *and* between the intervals (the larger's low end beyond the smaller's
+high end times the margin), so a difference inside the seeds' spread is not evidence; "similar"
+is judged on the medians.
 
 Environments and gains (``claims_by_group``): the same claims, evaluated on each environment
 stiffness (``env_stiffness_n_per_m``) and each gain set (``gain_set``) of the run, as if that were
 nominal; the report's claims x stiffness and claims x gains tables come from here.
 
-Imports polars, numpy and the standard library only.
+Imports polars, numpy, the standard library and its own package.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ import polars as pl
 from contract.vocabulary import JR3_RANGE
 
 from .selection import label_axes, nominal, varying
+from .studies import median_interval
 
 REPRODUCED, PARTLY, NOT_REPRODUCED = "reproduced", "partly", "not reproduced"
 CALIBRATED, NOT_TESTED = "calibrated", "not tested"
@@ -77,9 +79,10 @@ VERDICT_RULES = {
              "25 %: partly; beyond: not reproduced; not tested without a trial",
     "calibrated": "the result follows from a parameter chosen to produce it: its measurement is "
                   "shown, and it is not counted as evidence",
-    "seeds": "a condition's value is the median over its seeds, shown with the seeds' range (at "
-             ">= 5 seeds a >= 94 % confidence interval of the median); a 'larger' relation must "
-             "hold between the medians and between the ranges",
+    "seeds": "a condition's value is the median over its seeds, shown with the order-statistics "
+             "confidence interval of the median (95 % where the seeds allow, else the range: 94 % "
+             "at 5 seeds); a 'larger' relation must hold between the medians and between the "
+             "intervals",
 }
 
 
@@ -114,12 +117,13 @@ class Spread:
 
     @classmethod
     def of(cls, values: list[float]) -> Spread:
-        return cls(float(np.median(values)), float(min(values)), float(max(values)), len(values))
+        median, lo, hi, _ = median_interval(values)
+        return cls(median, lo, hi, len(values))
 
     def text(self, metric: str) -> str:
         if self.n == 1:
             return _fmt(self.median, metric)
-        return f"{_fmt(self.median, metric)} [{_fmt(self.lo, metric)}-{_fmt(self.hi, metric)}, {self.n} seeds]"
+        return f"{_fmt(self.median, metric)} [{_fmt(self.lo, metric)}, {_fmt(self.hi, metric)}; {self.n} seeds]"
 
 
 # --- selecting and matching trials -----------------------------------------------------------------

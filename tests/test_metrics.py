@@ -570,7 +570,7 @@ def test_a_larger_relation_must_hold_beyond_the_seeds_spread(implicit, expected)
             + _seeded("impedance_inner", (19, 20, 20, 20, 21), "peak_contact_force_n"))
     result = verdict(table_of(rows), "implicit_vs_impedance")
     assert result["verdict"] == expected
-    assert "[19 N-21 N, 5 seeds]" in result["details"][0]
+    assert "[19 N, 21 N; 5 seeds]" in result["details"][0]
 
 
 def test_claims_are_evaluated_per_environment_stiffness_with_the_nominal_one_the_headline():
