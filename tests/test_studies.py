@@ -16,7 +16,50 @@ CONTROLLERS = 7
 
 
 def test_presets_registered():
-    assert {"paper", "robustness", "sensitivity", "stiffness"} <= set(PRESETS)
+    assert {"paper", "claims", "robustness", "sensitivity", "stiffness"} <= set(PRESETS)
+
+
+# an MCAP log holds about 0.3 MB per simulated second (2.1 MB for a 7.2 s peg trial); a recording
+# as much again. A preset's run directory must stay within 2 GB.
+LOG_BYTES_PER_SIM_S = 0.4e6
+RUN_DIRECTORY_BUDGET_BYTES = 2.0e9
+
+
+def _expected_bytes(spec, trials) -> float:
+    from trials.tasks import build
+
+    per_s = LOG_BYTES_PER_SIM_S * (2 if spec.recordings else 1)
+    return per_s * sum(build(t).duration_s for t in trials)
+
+
+@pytest.mark.parametrize("name", ["claims", "stiffness"])
+def test_the_claims_presets_have_five_seeds_per_condition_within_the_disk_budget(name):
+    spec = load(name)
+    trials = spec.validate()
+    seeds = {}
+    for t in trials:
+        seeds.setdefault(dataclasses.replace(t, seed=0), set()).add(t.seed)
+    assert {len(s) for s in seeds.values()} == {5}
+    assert not spec.recordings  # the MCAP logs only: a recording is derived on request
+    assert _expected_bytes(spec, trials) <= RUN_DIRECTORY_BUDGET_BYTES
+
+
+def test_the_claims_preset_holds_every_variation_its_rules_read():
+    trials = load("claims").trials()
+    varied = {axis for t in trials for axis in ("friction", "model_mass_scale", "switch_margin_mm",
+                                                 "sensor_noise_n", "gain_set", "peg_tilt_deg")
+              if axis in t.label}
+    assert varied == {"friction", "model_mass_scale", "switch_margin_mm", "sensor_noise_n", "gain_set",
+                      "peg_tilt_deg"}
+    kdf = {t.gains.get("kdf") for t in trials if t.controller == "hybrid_pf" and "sensor_noise_n" in t.label}
+    assert kdf == {None, 0.0, 40.0}  # nominal, off, ten times
+    assert sum(1 for t in trials if t.label == "") == 7 * 8 * 5  # the paper's conditions
+
+
+def test_the_stiffness_preset_brackets_the_environment_with_the_default_as_the_nominal():
+    trials = load("stiffness").trials()
+    assert {t.env_stiffness_n_per_m for t in trials} == {2e4, 1e5, 1e6, 1e7, 0.0}
+    assert {t.env_stiffness_n_per_m for t in trials if t.label == ""} == {TrialParams().env_stiffness_n_per_m}
 
 
 def test_robustness_grid():
