@@ -333,13 +333,21 @@ def _with_ratios(frame: pl.DataFrame) -> pl.DataFrame:
 
 def _realised_impedance(frame: pl.DataFrame, controllers: tuple[str, ...],
                         extra: tuple[str, ...] = ()) -> tuple[int, int, list[str]]:
-    """Per trial: realised stiffness and damping within a ratio of 0.8-1.25 of the target."""
+    """Per trial in contact: realised stiffness and damping within a ratio of 0.8-1.25 of the
+    target. A trial that touched but held no contact long enough to fit does not hold."""
     f = _with_ratios(frame)
-    parts = [_each_trial(f, controllers, ("peg", "plate"), ratio,
-                         lambda r, ratio=ratio: SIMILAR[0] <= r[ratio] <= SIMILAR[1],
-                         lambda r, ratio=ratio, what=what: f"realised {what} / target {r[ratio]:.3g}",
-                         extra)
-             for ratio, what in (("stiffness_ratio", "K"), ("damping_ratio", "B"))]
+    if "stiffness_ratio" not in f.columns:
+        return 0, 0, []
+    f = f.filter(pl.col("contact_onset_s").is_not_null(), pl.col("target_stiffness_n_per_m").is_not_null())
+    parts = []
+    for ratio, what in (("stiffness_ratio", "K"), ("damping_ratio", "B")):
+        shown = f.with_columns(pl.col(ratio).fill_null(math.nan))
+        parts.append(_each_trial(
+            shown, controllers, ("peg", "plate"), ratio,
+            lambda r, ratio=ratio: SIMILAR[0] <= r[ratio] <= SIMILAR[1],
+            lambda r, ratio=ratio, what=what: (f"realised {what} / target {r[ratio]:.3g}" if math.isfinite(r[ratio])
+                                               else f"{what}: no sustained contact to identify it"),
+            extra))
     return _tally(parts)
 
 

@@ -702,3 +702,14 @@ def test_end_to_end_on_a_small_real_grid(tmp_path):
     page = (run / "report" / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
     assert refs and all((run / "report" / ref).is_file() for ref in refs)
+
+
+def test_the_mass_spring_damper_claim_counts_a_contact_too_short_to_identify_against_it():
+    target = {"target_stiffness_n_per_m": 600.0, "target_damping_ns_per_m": 109.5, "contact_onset_s": 2.0}
+    rows = [{"controller": "impedance_inner", "clearance_mm": 0.5, "realised_stiffness_n_per_m": 610.0,
+             "realised_damping_ns_per_m": 100.0, **target},
+            {"scene": "plate", "tilt_deg": 3.0, "controller": "impedance_inner", **target},  # chattered
+            {"controller": "impedance_inner", "clearance_mm": 1.0, "target_stiffness_n_per_m": 600.0}]  # no contact
+    result = verdict(table_of(rows), "mass_spring_damper")
+    assert result["measured"].startswith("realised K and B within 0.8-1.25 x Kd, Bd in 2/4")
+    assert sum("no sustained contact to identify" in d for d in result["details"]) == 2
