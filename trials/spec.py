@@ -34,7 +34,7 @@ from .params import FIELD_NAMES, TrialParams
 
 TOP_LEVEL = ("name", "description", "recordings", "defaults", "gains", "gain_sets", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
-PRESETS = ("paper", "claims", "robustness", "sensitivity", "stiffness")
+PRESETS = ("paper", "claims", "gains", "robustness", "sensitivity", "stiffness")
 
 
 class SpecError(BadInput):
