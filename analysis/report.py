@@ -27,7 +27,7 @@ import polars as pl
 
 from contract.files import read_parquet, write_atomically
 
-from . import figures, studies
+from . import figures, naming, studies
 from .claims import VERDICT_RULES, claims_table
 from .logs import LogError, TrialLog, read_trial
 from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
@@ -103,9 +103,10 @@ def metric_tables(metrics: pl.DataFrame, scene: str) -> list[Block]:
         headers += [f"{v:g} {unit}" for v in values]
         rows = []
         for controller, label in keys:
-            cells: list[Any] = [controller + (f" [{label}]" if label else "")]
             part = frame.filter(pl.col("controller") == controller,
                                 pl.col("label").fill_null("") == label)
+            words = naming.variation(part.row(0, named=True))
+            cells: list[Any] = [controller + (f" ({words})" if words else "")]
             for v in values:
                 series = part.filter(pl.col(column) == v)[name]
                 cells.append(_aggregate(name, series))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import polars as pl
 
-from . import studies, study_figures
+from . import naming, studies, study_figures
 from .document import Block, Cell, details, fmt, h, img, p, table
 from .selection import REPRESENTATIVE_CLEARANCE_MM
 
@@ -23,14 +23,7 @@ def _interval(row: dict, name: str) -> str:
 
 
 def _condition_label(row: dict, columns: list[str]) -> str:
-    parts = []
-    for c in columns:
-        value = row.get(c)
-        if value is None:
-            continue
-        text, unit = studies.AXIS_TEXT.get(c, (c.replace("_deg", "").replace("_", " "), "deg" if c.endswith("_deg") else ""))
-        parts.append(f"{text} {studies._fmt_value(c, value)}" + (" deg" if c == "tilt_deg" else ""))
-    return ", ".join(parts)
+    return ", ".join(naming.setting(c, row[c]) for c in columns if row.get(c) is not None)
 
 
 def gain_set_blocks(frame: pl.DataFrame) -> list[Block]:

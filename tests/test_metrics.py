@@ -25,6 +25,7 @@ from mcap.writer import Writer
 from analysis import claims as C
 from analysis import logs
 from analysis.metrics import DESIGN_COLUMNS, SCHEMA
+from analysis.naming import describe, variation
 from analysis.pipeline import RunDirError, analyse_trial, compute_metrics, frame_of
 from analysis.registry import METRICS
 from analysis.report import main, write_report
@@ -467,3 +468,27 @@ def test_end_to_end_on_a_small_real_grid(tmp_path):
     page = (run / "report" / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
     assert refs and all((run / "report" / ref).is_file() for ref in refs)
+
+
+@pytest.mark.parametrize("row, words", [
+    ({"label": ""}, ""),
+    ({"label": "frictionfalse", "friction": False}, "friction off"),
+    ({"label": "frictionfalse"}, "friction off"),  # read back from the label alone
+    ({"label": "sensor_noise_n1", "sensor_noise_n": 1.0}, "sensor noise 1 N"),
+    ({"label": "env_stiffness_n_per_m100000", "env_stiffness_n_per_m": 1e5}, "stiffness 1e5 N/m"),
+    ({"label": "env_stiffness_n_per_m0", "env_stiffness_n_per_m": 0.0}, "rigid environment"),
+    ({"label": "gain_settuned", "gain_set": "tuned"}, "gains: tuned"),
+    ({"label": "misalignment_mm-14-frictionfalse", "misalignment_mm": -14.0, "friction": False},
+     "misalignment -14 mm, friction off"),
+    ({"label": "speed_mps0.03-press_mm5"}, "speed 0.03 m/s, press 5 mm"),  # fields without a row column
+])
+def test_a_trials_variation_reads_as_words(row, words):
+    assert variation(row) == words
+
+
+def test_a_trial_is_described_by_scene_condition_law_seed_and_variation():
+    assert describe({"scene": "plate", "tilt_deg": 3.0, "controller": "hybrid_impedance", "seed": 0,
+                     "label": ""}) == "tilted plate, initial tilt 3 deg, hybrid_impedance, seed 0, nominal parameters"
+    assert describe({"scene": "peg", "clearance_mm": 0.01, "controller": "impedance", "seed": 2,
+                     "label": "frictionfalse", "friction": False}) == (
+        "peg-in-hole, clearance 0.01 mm, impedance, seed 2, friction off")
