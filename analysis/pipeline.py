@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,8 +166,20 @@ def frame_of(rows: list[dict[str, Any]]) -> pl.DataFrame:
     return pl.DataFrame(columns, schema=SCHEMA)
 
 
-def _analyse_in_pool(jobs: list[tuple], n_workers: int) -> list[dict[str, Any]] | None:
-    """analyse_trial over jobs in spawned processes; None if the pool cannot run."""
+def map_jobs(fn: Callable[..., Any], jobs: list[tuple], workers: int | None = None) -> list[Any]:
+    """``[fn(*job) for job in jobs]``, in spawned processes when that pays: with more than one
+    worker (default: the CPU count) and at least ``PARALLEL_MIN_LOGS`` jobs (a worker's start-up,
+    ~0.5 s, costs more than a few jobs). Falls back to this process if the pool cannot start (a
+    ``__main__`` read from stdin cannot be re-imported by spawn)."""
+    n_workers = min(max(1, workers or os.cpu_count() or 1), len(jobs))
+    if n_workers > 1 and len(jobs) >= PARALLEL_MIN_LOGS:
+        results = _in_pool(fn, jobs, n_workers)
+        if results is not None:
+            return results
+    return [fn(*job) for job in jobs]
+
+
+def _in_pool(fn: Callable[..., Any], jobs: list[tuple], n_workers: int) -> list[Any] | None:
     import multiprocessing
     import sys
     from concurrent.futures.process import BrokenProcessPool
@@ -176,8 +189,7 @@ def _analyse_in_pool(jobs: list[tuple], n_workers: int) -> list[dict[str, Any]] 
         return None  # spawn re-imports __main__ from its file: "<stdin>" cannot be
     try:
         with ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            return list(pool.map(analyse_trial, *zip(*jobs),
-                                 chunksize=max(1, len(jobs) // (4 * n_workers))))
+            return list(pool.map(fn, *zip(*jobs), chunksize=max(1, len(jobs) // (4 * n_workers))))
     except (BrokenProcessPool, OSError):
         return None
 
@@ -202,12 +214,7 @@ def compute_metrics(rundir: str | Path, *, workers: int | None = None,
     keys = [_cache_key(log, row, code) for _trial, log, row in jobs]
     rows: list[dict[str, Any] | None] = [previous.get(key) for key in keys]
     todo = [i for i, row in enumerate(rows) if row is None]
-    n_workers = min(max(1, workers or os.cpu_count() or 1), len(todo))
-    results = None
-    if n_workers > 1 and len(todo) >= PARALLEL_MIN_LOGS:
-        results = _analyse_in_pool([jobs[i] for i in todo], n_workers)
-    if results is None:
-        results = [analyse_trial(*jobs[i]) for i in todo]
+    results = map_jobs(analyse_trial, [jobs[i] for i in todo], workers)
     for i, result in zip(todo, results):
         rows[i] = result
     for key, row in zip(keys, rows):
