@@ -19,6 +19,7 @@ from .registry import METRICS
 class Cell:
     text: str
     css: str = ""
+    figure: str = ""  # a figure's PNG name: the cell links to it (HTML: its place in the page)
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,12 @@ def table(headers: Iterable[str], rows: Iterable[Iterable[Any]]) -> Block:
 
 
 def img(path: Path, caption: str) -> Block:
+    """A figure; its HTML id is ``anchor(path.name)``, what a ``Cell(figure=...)`` links to."""
     return Block("img", text=caption, headers=(path.name,))
+
+
+def anchor(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "-" for ch in name.lower())
 
 
 def pre(text: str) -> Block:
@@ -84,20 +90,18 @@ def render_html(title: str, blocks: list[Block]) -> str:
 def _html(block: Block) -> str:
     e = html.escape
     if block.kind in ("h1", "h2", "h3"):
-        anchor = "".join(ch if ch.isalnum() else "-" for ch in block.text.lower())
-        return f"<{block.kind} id=\"{anchor}\">{e(block.text)}</{block.kind}>"
+        return f"<{block.kind} id=\"{anchor(block.text)}\">{e(block.text)}</{block.kind}>"
     if block.kind == "p":
         return f"<p>{e(block.text)}</p>"
     if block.kind == "pre":
         return f"<pre>{e(block.text)}</pre>"
     if block.kind == "img":
-        return (f"<figure><img src=\"{e(block.headers[0])}\" alt=\"{e(block.text)}\">"
+        return (f"<figure id=\"{anchor(block.headers[0])}\"><img src=\"{e(block.headers[0])}\" "
+                f"alt=\"{e(block.text)}\" loading=\"lazy\">"
                 f"<figcaption>{e(block.text)}</figcaption></figure>")
     if block.kind == "table":
         head = "".join(f"<th>{e(x)}</th>" for x in block.headers)
-        body = "".join("<tr>" + "".join(
-            f"<td class=\"{c.css}\">{e(c.text)}</td>" if c.css else f"<td>{e(c.text)}</td>"
-            for c in row) + "</tr>" for row in block.rows)
+        body = "".join("<tr>" + "".join(_html_cell(c) for c in row) + "</tr>" for row in block.rows)
         return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
     if block.kind == "details":
         inner = "\n".join(_html(b) for b in block.children)
@@ -105,12 +109,20 @@ def _html(block: Block) -> str:
     raise ValueError(f"unknown block {block.kind!r}")
 
 
+def _html_cell(cell: Cell) -> str:
+    text = html.escape(cell.text)
+    if cell.figure:
+        text = f"<a href=\"#{anchor(cell.figure)}\">{text}</a>"
+    return f"<td class=\"{cell.css}\">{text}</td>" if cell.css else f"<td>{text}</td>"
+
+
 def render_markdown(blocks: list[Block]) -> str:
     return "\n\n".join(_md(block) for block in blocks) + "\n"
 
 
-def _md_cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", "<br>")
+def _md_cell(text: str, figure: str = "") -> str:
+    text = text.replace("|", "\\|").replace("\n", "<br>")
+    return f"[{text}]({figure})" if figure else text
 
 
 def _md(block: Block) -> str:
@@ -125,7 +137,7 @@ def _md(block: Block) -> str:
     if block.kind == "table":
         lines = ["| " + " | ".join(_md_cell(x) for x in block.headers) + " |",
                  "|" + "---|" * len(block.headers)]
-        lines += ["| " + " | ".join(_md_cell(c.text) for c in row) + " |" for row in block.rows]
+        lines += ["| " + " | ".join(_md_cell(c.text, c.figure) for c in row) + " |" for row in block.rows]
         return "\n".join(lines)
     if block.kind == "details":
         return f"**{block.text}**\n\n" + "\n\n".join(_md(b) for b in block.children)

@@ -2,10 +2,10 @@
 
 ``write_report(rundir)`` lays the report out once as blocks (``document.py``) and renders it to
 HTML and Markdown. Contents: the claims table, the study sections of a run beyond the paper's
-single path (``study_report.py``), the
-figures in the style of the paper's Figs. 1-5 for a representative condition (peg at the
-clearance nearest 0.5 mm, plate at the tilt nearest 3 deg) and the cross-trial figures, the
-metric tables (controllers x clearances / tilts), every trial's metrics, the metric definitions
+single path (``study_report.py``), the figures in the panels of the paper's Figs. 1-5 (one per
+trial ``selection.figure_trials`` picks: the paper's laws and those run with friction off, at every
+condition; a section per scene with an index) and the cross-trial figures, the metric tables
+(controllers x clearances / tilts), every trial's metrics, the metric definitions
 (from ``analysis.registry.METRICS``), what is missing, and the run's provenance.
 
 ``main(rundir)`` is the ``forcelab report RUNDIR`` command: metrics, report, a short summary;
@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Iterable
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -29,13 +30,12 @@ from contract.files import read_parquet, write_atomically
 
 from . import figures, naming, studies
 from .claims import VERDICT_RULES, claims_table
-from .logs import LogError, TrialLog, read_trial
 from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
                        render_markdown, table)
-from .selection import REPRESENTATIVE_CLEARANCE_MM, REPRESENTATIVE_TILT_DEG, nominal, ordered
+from .selection import figure_trials, ordered
 from .study_report import study_blocks
-from .metrics import DESIGN_COLUMNS, TOPICS
-from .pipeline import HASHED_FILES, RunDirError, _code_hash, compute_metrics, scan_rundir
+from .metrics import DESIGN_COLUMNS
+from .pipeline import HASHED_FILES, RunDirError, _code_hash, compute_metrics, map_jobs, scan_rundir
 from .registry import METRICS
 
 PEG_TABLES = ("success", "contact_onset_s", "insertion_time_s", "peak_contact_force_n",
@@ -44,39 +44,6 @@ PEG_TABLES = ("success", "contact_onset_s", "insertion_time_s", "peak_contact_fo
 PLATE_TABLES = ("success", "contact_onset_s", "peak_contact_force_n", "switch_transient_n",
                 "steady_force_error_n", "alignment_time_s", "final_tilt_deg", "max_penetration_m",
                 "tracking_rmse_m", "contact_losses")
-
-
-# --- choosing what to show -------------------------------------------------------------------------
-
-def representative(metrics: pl.DataFrame, scene: str) -> tuple[str, list[dict[str, Any]]]:
-    """(condition text, one row per controller) at the condition nearest the paper's example."""
-    column, target, unit = (("clearance_mm", REPRESENTATIVE_CLEARANCE_MM, "mm") if scene == "peg"
-                            else ("tilt_deg", REPRESENTATIVE_TILT_DEG, "deg"))
-    frame = nominal(metrics).filter(pl.col("scene") == scene, pl.col(column).is_not_null())
-    if frame.height == 0:
-        return "", []
-    values = sorted(set(frame[column].to_list()))
-    chosen = min(values, key=lambda v: (abs(v - target), v))
-    frame = frame.filter(pl.col(column) == chosen).sort("seed")
-    rows = []
-    for c in ordered(frame["controller"].unique().to_list()):
-        rows.append(frame.filter(pl.col("controller") == c).row(0, named=True))
-    label = "clearance" if scene == "peg" else "initial tilt"
-    return f"{label} {chosen:g} {unit}", rows
-
-
-def _load_logs(rundir: Path, rows: list[dict[str, Any]]) -> dict[str, TrialLog | str]:
-    logs: dict[str, TrialLog | str] = {}
-    for row in rows:
-        name = row.get("log_file") or ""
-        if not name:
-            logs[row["trial_id"]] = "missing"
-            continue
-        try:
-            logs[row["trial_id"]] = read_trial(rundir / "trials" / name, TOPICS)
-        except LogError as error:
-            logs[row["trial_id"]] = error.reason
-    return logs
 
 
 # --- sections --------------------------------------------------------------------------------------
@@ -256,19 +223,109 @@ def _atomic_write(path: Path, text: str) -> None:
     write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
-def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block]:
-    blocks: list[Block] = []
-    for scene, draw, name in (("peg", figures.peg_time_series, "fig_peg_time_series.png"),
-                              ("plate", figures.plate_time_series, "fig_plate_time_series.png")):
-        condition, rows = representative(metrics, scene)
-        if not rows:
-            blocks.append(p(f"No {scene} trials: no {scene} time-series figure."))
+@dataclass(frozen=True)
+class FigureScene:
+    scene: str
+    letter: str  # its figures are numbered P1, P2, ... (peg) and C1, C2, ... (contact stability)
+    heading: str
+    condition: str  # the column of its condition
+    paper: str  # the paper's figures of the scene
+
+
+FIGURE_SCENES = (
+    FigureScene("peg", "P", "Peg-in-hole: the paper's Figs. 1-3 at every clearance", "clearance_mm",
+                "Figs. 1-3"),
+    FigureScene("plate", "C", "Contact stability: the paper's Figs. 4-5 at every initial tilt",
+                "tilt_deg", "Figs. 4-5"),
+)
+FIGURES_INTRO = (
+    "One figure per trial, for each condition and law, in the panels of the paper's Figs. 1-5: the "
+    "pose X (solid), the desired X_d (dashed) and the reference X_r (dotted) against time; X - X_r; "
+    "the contact force F_e the tool exerts on the environment (plate: and its moment M_x); the "
+    "joint torques; diag S (1: position control, 0: force control); and S and M_x against the "
+    "TCP's position along the approach axis, along which the paper schedules its switch. Peg "
+    "positions are measured from the bore (y from its entry face, z from its axis), plate positions "
+    "from the wall's face. Drawn: the laws of the paper's figures and every law run with joint "
+    "friction off, at the nominal parameters and with friction off, the lowest seed of each (every "
+    "trial is in the tables).")
+
+
+def figure_caption(number: str, row: dict[str, Any]) -> tuple[str, str]:
+    """(title, caption) of a trial's figure: the trial in words (``naming.describe``) and the
+    paper's figure it is the analogue of."""
+    scene = next(s for s in FIGURE_SCENES if s.scene == row["scene"])
+    paper = figures.PAPER_FIGURES.get((row["scene"], row["controller"]))
+    described = naming.describe(row)
+    if paper is None:
+        analogue = (f"no figure of the paper shows this law (its {scene.paper}: "
+                    f"{', '.join(figures.PAPER_LAWS[row['scene']])}); the panels are the same")
+        short = "no paper figure of this law"
+    else:
+        variation = naming.variation(row)
+        analogue = (f"the analogue of the paper's Fig. {paper[0]}, \"{paper[1]}\""
+                    + (f", here with {variation}" if variation else ""))
+        short = f"cf. the paper's Fig. {paper[0]}"
+    notes = ""
+    if row.get("status") == "diverged":
+        notes += f" The trial diverged ({row.get('reason') or 'no reason recorded'}): red background."
+    if row.get("log") not in ("complete", None):
+        notes += f" Its log is {row['log']}: the figure shows what it holds."
+    caption = f"Figure {number}. {described[:1].upper()}{described[1:]}: {analogue}.{notes}"
+    return f"{number}  {described}  ({short})", caption
+
+
+def _in_figure_order(rows: list[dict[str, Any]], spec: FigureScene, order: dict[str, int]) -> list[dict]:
+    """Conditions in the paper's order (Table 2's clearances from the widest; tilts from the
+    smallest), then the variation, then the contract's law order."""
+    sign = -1.0 if spec.scene == "peg" else 1.0
+    return sorted(rows, key=lambda r: (sign * (r[spec.condition] or 0.0), r["label"] or "",
+                                       order.get(r["controller"], len(order))))
+
+
+def trial_figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block]:
+    """Per scene: an index (conditions x laws) and a figure of each trial ``figure_trials`` picks,
+    drawn in worker processes (``pipeline.map_jobs``)."""
+    chosen = figure_trials(metrics, figures.PAPER_LAWS)
+    order = {c: i for i, c in enumerate(ordered(chosen["controller"].drop_nulls().unique().to_list()))}
+    planned = []  # per scene: (row, number, path, title, caption)
+    for spec in FIGURE_SCENES:
+        rows = _in_figure_order(list(chosen.filter(pl.col("scene") == spec.scene).iter_rows(named=True)),
+                                spec, order)
+        planned.append((spec, [(row, f"{spec.letter}{k}", out / f"fig_{row['trial_id']}.png",
+                                *figure_caption(f"{spec.letter}{k}", row)) for k, row in enumerate(rows, 1)]))
+    jobs = [(str(rundir / "trials" / row["log_file"]), row, str(path), title)
+            for _, drawn in planned for row, _, path, title, _ in drawn if row.get("log_file")]
+    problems = dict(zip((job[2] for job in jobs), map_jobs(figures.draw_trial, jobs)))
+    blocks = [p(FIGURES_INTRO)]
+    for spec, drawn in planned:
+        blocks.append(h(3, spec.heading))
+        if not drawn:
+            blocks.append(p(f"No {spec.scene} trials of these laws at the nominal parameters or "
+                            "with joint friction off: no figures."))
             continue
-        path = draw(rows, _load_logs(rundir, rows), out / name, condition)
-        if path is not None:
-            paper = "Figs. 1-3" if scene == "peg" else "Figs. 4-5"
-            blocks.append(img(path, f"{scene}, {condition}, one row per controller (the paper's "
-                                    f"{paper}). Red background: the trial diverged."))
+        laws = ordered(sorted({row["controller"] for row, *_ in drawn}))
+        index: dict[tuple[str, str], dict[str, Cell]] = {}
+        images = []
+        for row, number, path, _, caption in drawn:
+            problem = problems.get(str(path), "no log")
+            cells = index.setdefault((naming.condition(row), naming.variation(row) or "nominal"), {})
+            if problem:
+                cells[row["controller"]] = Cell(f"{number}: {problem}")
+            else:
+                cells[row["controller"]] = Cell(number, figure=path.name)
+                images.append(img(path, caption))
+        blocks += [p("Index: a row per condition and variation, a column per law; each entry links "
+                     "to its figure."),
+                   table(("condition", "parameters", *laws),
+                         [[condition, variation, *(cells.get(law, Cell("")) for law in laws)]
+                          for (condition, variation), cells in index.items()]),
+                   *images]
+    return blocks
+
+
+def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block]:
+    blocks = trial_figure_blocks(rundir, out, metrics)
+    blocks.append(h(3, "Across conditions"))
     for draw, name, caption in (
             (figures.clearance_figure, "fig_clearance.png",
              "Peak contact force and insertion time against clearance, per controller."),

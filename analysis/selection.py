@@ -6,9 +6,8 @@ import polars as pl
 
 from contract.vocabulary import CONTROLLER_IDS
 
-# the conditions the time-series figures show, nearest the paper's example (section 3.2.2, Fig. 4)
+# the clearance a study's sensitivity curves hold, nearest the paper's example (section 3.2.2)
 REPRESENTATIVE_CLEARANCE_MM = 0.5
-REPRESENTATIVE_TILT_DEG = 3.0
 
 
 def ordered(controllers: list[str]) -> list[str]:
@@ -21,3 +20,18 @@ def nominal(frame: pl.DataFrame) -> pl.DataFrame:
     """The trials at the paper's nominal parameters: those no grid axis beyond scene, clearance,
     tilt, controller and seed labels (label '')."""
     return frame.filter(pl.col("label").fill_null("") == "")
+
+
+def figure_trials(frame: pl.DataFrame, paper_laws: dict[str, tuple[str, ...]]) -> pl.DataFrame:
+    """The trials the report draws a figure of: per scene, of the paper's laws (``paper_laws``:
+    scene -> the laws of its figures) and of every law run with joint friction off, the trials at
+    the nominal parameters and those with friction off; of each scene, condition, controller and
+    label the lowest seed, so that the figures grow with a run's conditions, not its seeds."""
+    off = frame.filter(pl.col("friction") == False)  # noqa: E712 - a column, not a singleton
+    pairs = {f"{scene}/{law}" for scene, laws in paper_laws.items() for law in laws}
+    pairs |= {f"{scene}/{law}" for scene, law in off.select("scene", "controller").iter_rows()}
+    drawn = frame.filter(pl.concat_str("scene", pl.lit("/"), "controller").is_in(sorted(pairs)),
+                         (pl.col("label").fill_null("") == "") | (pl.col("friction") == False))  # noqa: E712
+    return (drawn.sort("seed", nulls_last=True)
+            .unique(subset=["scene", "clearance_mm", "tilt_deg", "controller", "label"], keep="first",
+                    maintain_order=True))

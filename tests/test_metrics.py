@@ -415,7 +415,7 @@ def test_report_references_only_files_that_exist(rundir, metrics, capsys):
     page = (report / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
     assert refs and all((report / ref).is_file() for ref in refs)
-    assert "fig_peg_time_series.png" in refs and "fig_plate_time_series.png" in refs
+    assert "fig_peg-a.png" in refs  # the paper's laws only: no plate figure (hybrid_pf)
     md = (report / "report.md").read_text()
     page = html.unescape(page)
     for text in ("Claims of the paper", "Metric definitions", "What is missing", "Provenance",
