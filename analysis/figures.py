@@ -14,16 +14,19 @@ the path, or None when there is nothing to draw.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from pathlib import Path
 from typing import Any
 
+import matplotlib
 import numpy as np
 import polars as pl
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
+from PIL import Image
 
 from contract import records
 from contract.vocabulary import CONTROLLER_IDS, JR3_RANGE
@@ -295,27 +298,55 @@ class _Panels:
 _PANELS: dict[str, _Panels] = {}  # per scene, per process
 
 
-def trial_figure(log: TrialLog, row: dict[str, Any], path: Path, title: str) -> Path:
+def trial_figure(log: TrialLog, row: dict[str, Any], path: Path, title: str, key: str = "") -> Path:
     """One trial as the paper's Figs. 1-5 show one law, in six panels: the pose X, X_d and X_r
     against time; X - X_r; the contact force F_e (plate: and its moment M_x); the joint torques;
-    diag S; and S and M_x against the TCP's position along the approach axis (``_Panels``)."""
+    diag S; and S and M_x against the TCP's position along the approach axis (``_Panels``).
+    key: the figure's identity (``figure_key``), kept in the PNG."""
     scene = "plate" if row.get("scene") == "plate" else "peg"
     if scene not in _PANELS:
         _PANELS[scene] = _Panels(scene)
     panels = _PANELS[scene]
     panels.draw(log, row, title)
-    panels.fig.savefig(path, dpi=DPI)
+    # zlib level 1: encoding takes half the time of the default 6, the file grows ~6 %
+    panels.fig.savefig(path, dpi=DPI, metadata={FIGURE_KEY: key} if key else None,
+                       pil_kwargs={"compress_level": 1})
     return path
 
 
+FIGURE_KEY = "forcelab-figure"  # the PNG text entry holding the figure's identity
+_FIGURE_CODE = hashlib.sha1(Path(__file__).read_bytes() + matplotlib.__version__.encode()).hexdigest()
+
+
+def figure_key(row: dict[str, Any], title: str) -> str:
+    """A trial figure's identity: its metrics row's ``cache_key`` (the log file, its index row and
+    the analysis code), the title, this module and matplotlib's version; '' for a row without a
+    cache key (its figure is always drawn)."""
+    if not row.get("cache_key"):
+        return ""
+    return hashlib.sha1(f"{row['cache_key']}|{title}|{_FIGURE_CODE}".encode()).hexdigest()
+
+
+def _drawn_key(path: Path) -> str:
+    try:
+        with Image.open(path) as image:
+            return str(image.info.get(FIGURE_KEY, ""))
+    except (OSError, ValueError):  # absent, or not a PNG
+        return ""
+
+
 def draw_trial(log_path: str, row: dict[str, Any], path: str, title: str) -> str:
-    """``trial_figure`` from the log file (a job for a worker process): '' once drawn, else why
-    there is no figure (the log could not be read)."""
+    """``trial_figure`` from the log file, a job for a worker process; a PNG already drawn from
+    the same inputs (``figure_key``) is kept. Returns '' once drawn, else why there is no figure
+    (the log could not be read)."""
+    key = figure_key(row, title)
+    if key and _drawn_key(Path(path)) == key:
+        return ""
     try:
         log = read_trial(log_path, FIGURE_TOPICS)
     except LogError as error:
         return error.reason
-    trial_figure(log, row, Path(path), title)
+    trial_figure(log, row, Path(path), title, key)
     return ""
 
 

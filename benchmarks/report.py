@@ -1,11 +1,12 @@
 """``forcelab report`` cost on a run directory; prints ``name value unit`` lines.
 
 - ``report_paper_s``: wall seconds of ``compute_metrics`` + ``write_report`` on RUNDIR, cold: no
-  reuse of an earlier metrics.parquet (``use_cache=False``), so every log is read and decoded.
+  reuse of an earlier metrics.parquet (``use_cache=False``) nor of earlier figures (RUNDIR/report's
+  PNGs are removed first), so every log is read and decoded and every figure drawn.
   In-process: Python start-up and imports (~1 s) are not included (``import_s`` reports them).
-- ``report_rerun_s``: the same again with the cache: metrics.parquet rows whose log (name, size,
-  mtime), index entry and analysis code are unchanged are reused; the figures' few logs are still
-  read and every figure redrawn.
+- ``report_rerun_s``: the same again with the caches: metrics.parquet rows whose log (name, size,
+  mtime), index entry and analysis code are unchanged are reused, and so are the per-trial
+  figures drawn from them (``analysis.figures.figure_key``); the cross-trial figures are redrawn.
 - ``metrics_cold_s`` / ``write_report_s``: the two parts of report_paper_s.
 - ``mcap_read_msgs_per_s``: ``analysis.logs.read_trial`` over every log of RUNDIR (all seven
   DESIGN topics), messages decoded per second; ``mcap_read_metric_topics_msgs_per_s`` the same
@@ -39,6 +40,8 @@ def read_rate(logs: list[Path], topics) -> float:
 
 def main(rundir: str) -> int:
     files = scan_rundir(rundir)
+    for figure in (files.rundir / "report").glob("*.png"):
+        figure.unlink()
     t0 = time.perf_counter()
     metrics = compute_metrics(rundir, use_cache=False)
     t1 = time.perf_counter()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import html
 import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -430,6 +431,22 @@ def test_write_report_reads_the_saved_metrics(rundir, metrics):
     written = write_report(rundir)
     assert written["html"].is_file() and written["markdown"].is_file()
     assert all(path.is_file() for path in written["figures"])
+
+
+def test_a_figure_is_redrawn_only_when_what_it_shows_changes(rundir, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(rundir, run)
+    for stale in (run / "report").glob("*"):
+        stale.unlink()
+    write_report(run, compute_metrics(run))
+    figure = run / "report" / "fig_peg-a.png"
+    drawn = figure.stat().st_mtime_ns
+    write_report(run, compute_metrics(run))
+    assert figure.stat().st_mtime_ns == drawn  # same log, same code: kept
+    log = run / "trials" / "peg-a.mcap"
+    os.utime(log, ns=(log.stat().st_atime_ns, log.stat().st_mtime_ns + 10**9))
+    write_report(run, compute_metrics(run))
+    assert figure.stat().st_mtime_ns != drawn  # the log changed: drawn again
 
 
 def test_a_missing_or_empty_rundir_is_one_line_and_status_2(tmp_path, capsys):
