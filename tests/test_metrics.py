@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import html
 import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -26,6 +27,7 @@ from analysis import claims as C
 from analysis import logs
 from analysis.document import display_unit, fmt
 from analysis.metrics import DESIGN_COLUMNS, MECHANISM_COLUMNS, SCHEMA
+from analysis.naming import describe, variation
 from analysis.pipeline import RunDirError, analyse_trial, compute_metrics, frame_of
 from analysis.registry import METRICS
 from analysis.report import main, write_report
@@ -639,7 +641,7 @@ def test_report_references_only_files_that_exist(rundir, metrics, capsys):
     page = (report / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
     assert refs and all((report / ref).is_file() for ref in refs)
-    assert "fig_peg_time_series.png" in refs and "fig_plate_time_series.png" in refs
+    assert "fig_peg-a.png" in refs  # the paper's laws only: no plate figure (hybrid_pf)
     md = (report / "report.md").read_text()
     page = html.unescape(page)
     for text in ("Claims of the paper", "Metric definitions", "What is missing", "Provenance",
@@ -661,6 +663,22 @@ def test_write_report_reads_the_saved_metrics(rundir, metrics):
     written = write_report(rundir)
     assert written["html"].is_file() and written["markdown"].is_file()
     assert all(path.is_file() for path in written["figures"])
+
+
+def test_a_figure_is_redrawn_only_when_what_it_shows_changes(rundir, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(rundir, run)
+    for stale in (run / "report").glob("*"):
+        stale.unlink()
+    write_report(run, compute_metrics(run))
+    figure = run / "report" / "fig_peg-a.png"
+    drawn = figure.stat().st_mtime_ns
+    write_report(run, compute_metrics(run))
+    assert figure.stat().st_mtime_ns == drawn  # same log, same code: kept
+    log = run / "trials" / "peg-a.mcap"
+    os.utime(log, ns=(log.stat().st_atime_ns, log.stat().st_mtime_ns + 10**9))
+    write_report(run, compute_metrics(run))
+    assert figure.stat().st_mtime_ns != drawn  # the log changed: drawn again
 
 
 def test_a_missing_or_empty_rundir_is_one_line_and_status_2(tmp_path, capsys):
@@ -713,3 +731,27 @@ def test_the_mass_spring_damper_claim_counts_a_contact_too_short_to_identify_aga
     result = verdict(table_of(rows), "mass_spring_damper")
     assert result["measured"].startswith("realised K and B within 0.8-1.25 x Kd, Bd in 2/4")
     assert sum("no sustained contact to identify" in d for d in result["details"]) == 2
+
+
+@pytest.mark.parametrize("row, words", [
+    ({"label": ""}, ""),
+    ({"label": "frictionfalse", "friction": False}, "friction off"),
+    ({"label": "frictionfalse"}, "friction off"),  # read back from the label alone
+    ({"label": "sensor_noise_n1", "sensor_noise_n": 1.0}, "sensor noise 1 N"),
+    ({"label": "env_stiffness_n_per_m100000", "env_stiffness_n_per_m": 1e5}, "stiffness 1e5 N/m"),
+    ({"label": "env_stiffness_n_per_m0", "env_stiffness_n_per_m": 0.0}, "rigid environment"),
+    ({"label": "gain_settuned", "gain_set": "tuned"}, "gains: tuned"),
+    ({"label": "misalignment_mm-14-frictionfalse", "misalignment_mm": -14.0, "friction": False},
+     "misalignment -14 mm, friction off"),
+    ({"label": "speed_mps0.03-press_mm5"}, "speed 0.03 m/s, press 5 mm"),  # fields without a row column
+])
+def test_a_trials_variation_reads_as_words(row, words):
+    assert variation(row) == words
+
+
+def test_a_trial_is_described_by_scene_condition_law_seed_and_variation():
+    assert describe({"scene": "plate", "tilt_deg": 3.0, "controller": "hybrid_impedance", "seed": 0,
+                     "label": ""}) == "tilted plate, initial tilt 3 deg, hybrid_impedance, seed 0, nominal parameters"
+    assert describe({"scene": "peg", "clearance_mm": 0.01, "controller": "impedance", "seed": 2,
+                     "label": "frictionfalse", "friction": False}) == (
+        "peg-in-hole, clearance 0.01 mm, impedance, seed 2, friction off")
