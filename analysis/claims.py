@@ -743,8 +743,9 @@ class Group:
 
 def groups(metrics: pl.DataFrame, axis: str) -> list[tuple[Group, pl.DataFrame]]:
     """The run split along ``axis`` (environment stiffness or gain set): each value's trials, that
-    axis stripped from their labels. Groups are ordered by value (environment: stiffest last,
-    rigid at the end); the headline group is that of the run's unlabelled trials."""
+    axis stripped from their labels; a value none of whose trials is then nominal is left out.
+    Groups are ordered by value (environment: stiffest last, rigid at the end); the headline group
+    is that of the run's unlabelled trials."""
     if axis not in metrics.columns or "label" not in metrics.columns or metrics.height == 0:
         return []
     values = [v for v in metrics[axis].unique().to_list() if v is not None]
@@ -761,6 +762,8 @@ def groups(metrics: pl.DataFrame, axis: str) -> list[tuple[Group, pl.DataFrame]]
             frame = _strip_axis(metrics.filter(pl.col(axis) == value), axis)
         if axis == GAINS_AXIS and value != "default":
             frame = frame.filter(pl.col(ENVIRONMENT_AXIS).is_in(list(headline_values(metrics))))
+        if nominal(frame).height == 0:
+            continue  # a value that only sweeps beside another axis (a Kdf set with the noise) is no column
         out.append((Group(axis, value, value in headline, frame.height), frame))
     return out
 

@@ -755,3 +755,15 @@ def test_a_trial_is_described_by_scene_condition_law_seed_and_variation():
     assert describe({"scene": "peg", "clearance_mm": 0.01, "controller": "impedance", "seed": 2,
                      "label": "frictionfalse", "friction": False}) == (
         "peg-in-hole, clearance 0.01 mm, impedance, seed 2, friction off")
+
+
+def test_a_gain_set_that_only_sweeps_one_gain_is_no_column_of_the_gains_table():
+    rows = peg_pairs((30,) * 4, (20,) * 4, "peak_contact_force_n")
+    tuned = [{**r, "gain_set": "tuned", "label": "gain_settuned"} for r in rows]
+    sweep = [{"controller": "hybrid_pf", "clearance_mm": 0.5, "gain_set": "kdf0", "sensor_noise_n": 1.0,
+              "label": "gain_setkdf0-sensor_noise_n1"}]
+    frame = table_of([{**r, "gain_set": "default", "env_stiffness_n_per_m": 1e5}
+                      for r in [*rows, *tuned, *sweep] if "gain_set" not in r]
+                     + [{**r, "env_stiffness_n_per_m": 1e5} for r in tuned + sweep])
+    assert [(g.name, g.headline) for g, _ in C.claims_by_group(frame, C.GAINS_AXIS)] == [
+        ("gains: default", True), ("gains: tuned", False)]
