@@ -1,7 +1,8 @@
 """The report as a document: a list of blocks (headings, paragraphs, tables, figures,
 preformatted text, collapsible sections), laid out once and rendered twice, to one self-contained
 HTML file (inline CSS; figures are PNG files beside it, referenced by relative name, so the folder
-opens offline) and to Markdown; and how metric values are printed (lengths in mm, angles in deg)."""
+opens offline; a table cell may link a figure) and to Markdown; and how metric values are printed
+(lengths in mm, angles in deg)."""
 
 from __future__ import annotations
 
