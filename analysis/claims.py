@@ -255,6 +255,12 @@ def _tally(parts: list[tuple[int, int, list[str]]]) -> tuple[int, int, list[str]
     return (sum(p[0] for p in parts), sum(p[1] for p in parts), [d for p in parts for d in p[2]])
 
 
+def _judged(comparisons: list[tuple[bool, str]]) -> tuple[int, int, list[str]]:
+    """(holds, total, details) of (holds?, what was compared) pairs."""
+    return (sum(ok for ok, _ in comparisons), len(comparisons),
+            [f"{text} -> {_verdict_word(ok)}" for ok, text in comparisons])
+
+
 def _each_trial(frame: pl.DataFrame, controllers: tuple[str, ...], scenes: tuple[str, ...],
                 metric: str, holds: Callable[[dict], bool], shown: Callable[[dict], str],
                 extra: tuple[str, ...] = ()) -> tuple[int, int, list[str]]:
@@ -499,10 +505,10 @@ def check_inner_loop_nullifies(m: pl.DataFrame) -> Result:
         rise_plain = plain[key][0].median - plain[key][1].median
         rise_inner = inner[key][0].median - inner[key][1].median
         ok = rise_plain > 0 and rise_inner < (LARGER - 1.0) * rise_plain
-        rises.append(f"{key[0]}: friction's RMSE increase {PAPER_IMPEDANCE} "
-                     f"{_fmt(rise_inner, 'tracking_rmse_m')} vs impedance "
-                     f"{_fmt(rise_plain, 'tracking_rmse_m')} (must be < 10 % of it) -> {_verdict_word(ok)}")
-    parts.append((sum(r.endswith("-> holds") for r in rises), len(rises), rises))
+        rises.append((ok, f"{key[0]}: friction's RMSE increase {PAPER_IMPEDANCE} "
+                          f"{_fmt(rise_inner, 'tracking_rmse_m')} vs impedance "
+                          f"{_fmt(rise_plain, 'tracking_rmse_m')} (must be < 10 % of it)"))
+    parts.append(_judged(rises))
     # in contact: the commanded impedance with friction on and off, and with a wrong believed model
     model_axes = ("friction", "model_mass_scale")
     parts.append(_realised_impedance(varying(m, model_axes), (PAPER_IMPEDANCE,),
@@ -564,10 +570,9 @@ def check_force_vs_position(m: pl.DataFrame) -> Result:
     for law in PAPER_LAWS:
         force = per_condition(f, law, "success_rate")
         keys = sorted(set(position) & set(force), key=_order)
-        details = [f"{key[0]}: success rate {law} {force[key].median:.3g} vs joint_pd "
-                   f"{position[key].median:.3g} -> {_verdict_word(force[key].median >= position[key].median)}"
-                   for key in keys]
-        parts.append((sum(d.endswith("-> holds") for d in details), len(details), details))
+        parts.append(_judged([(force[key].median >= position[key].median,
+                                f"{key[0]}: success rate {law} {force[key].median:.3g} vs joint_pd "
+                                f"{position[key].median:.3g}") for key in keys]))
     holds, total, details = _tally(parts)
     if total == 0:
         return Result(_missing(f, ("joint_pd", *PAPER_LAWS), ("peg", "plate")), NOT_TESTED, [])
