@@ -148,7 +148,7 @@ def test_the_index_reads_whole_while_another_thread_replaces_it(tmp_path):
     or sees a mixture (every read has exactly one version's rows)."""
     def rows(version: int) -> dict[str, dict]:
         return {f"t{k}": {"trial_id": f"t{k}", "status": "ok", "reason": "x" * (version % 50),
-                          "version": version, "wall_s": float(k)} for k in range(64)}
+                          "ticks": version, "wall_s": float(k)} for k in range(64)}
 
     write_index(tmp_path, rows(0))
     stop, failures, versions = threading.Event(), [], set()
@@ -168,7 +168,7 @@ def test_the_index_reads_whole_while_another_thread_replaces_it(tmp_path):
             except Exception as error:  # noqa: BLE001 - counted, then reported
                 failures.append(repr(error))
                 continue
-            seen = {row["version"] for row in index.values()}
+            seen = {row["ticks"] for row in index.values()}
             assert len(index) == 64 and len(seen) == 1, seen
             versions |= seen
     finally:

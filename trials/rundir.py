@@ -11,6 +11,7 @@ simulation.
 
 from __future__ import annotations
 
+import dataclasses
 import fcntl
 import os
 import socket
@@ -19,7 +20,7 @@ from pathlib import Path
 from contract.files import INDEX, LOCK, MCAP_SUFFIX, RRD_SUFFIX, TRIALS, write_atomically
 
 from .errors import BadInput
-
+from .params import TrialParams
 
 
 def trial_paths(rundir: Path, trial_id: str) -> tuple[Path, Path]:
@@ -55,10 +56,36 @@ def log_outcome(mcap_path: Path) -> dict | None:
     return None
 
 
-def write_index(rundir: Path, rows: dict[str, dict]) -> None:
+# what a trial's run adds to its parameters (``runner.run_trial``'s row); stop_t_s and wall_s may be null
+RESULT_FIELDS = {"trial_id": str, "status": str, "reason": str, "stop_t_s": float, "wall_s": float,
+                 "sim_s": float, "ticks": int}
+
+
+def index_schema():
+    """The index's columns and types: every trial field (``gains`` as JSON text), then the result's.
+    Stated, not inferred: polars infers from the first 100 rows, and a column null in all of them
+    (stop_t_s before the first diverged trial) would refuse the first value after them."""
     import polars as pl
 
-    write_atomically(Path(rundir) / INDEX, lambda tmp: pl.DataFrame(list(rows.values())).write_parquet(tmp))
+    types = {"str": pl.Utf8, "int": pl.Int64, "float": pl.Float64, "bool": pl.Boolean, "dict": pl.Utf8}
+    fields = {f.name: f.type for f in dataclasses.fields(TrialParams)}  # annotations as text
+    fields.update((name, kind.__name__) for name, kind in RESULT_FIELDS.items())
+    return pl.Schema({name: types[kind] for name, kind in fields.items()})
+
+
+def write_index(rundir: Path, rows: dict[str, dict]) -> None:
+    """Replace the index with ``rows``; BadInput naming the file if it cannot be written (every
+    trial's log is kept: the next run enters the ones missing here from their ``outcome`` records)."""
+    import polars as pl
+
+    schema = index_schema()
+    frame = pl.DataFrame({name: [row.get(name) for row in rows.values()] for name in schema}, schema=schema)
+    path = Path(rundir) / INDEX
+    try:
+        write_atomically(path, frame.write_parquet)
+    except OSError as error:
+        raise BadInput(f"{path}: cannot write the index ({error.strerror or error}); the trials' logs are kept, "
+                       "run again once it is writable") from None
 
 
 def read_index(rundir: Path) -> dict[str, dict]:
