@@ -21,16 +21,24 @@ MCAP_SUFFIX, RRD_SUFFIX, PARTIAL_SUFFIX = ".mcap", ".rrd", ".partial"
 
 def write_atomically(path: Path, write) -> None:
     """``write(tmp_path)``, then rename the result over ``path``: a reader sees the old file or
-    the new one, never a half-written one. The temporary file is removed if writing fails."""
+    the new one, never a half-written one. The temporary file is removed if writing fails. The file
+    gets the mode ``open`` would give it (0666 less the umask), not the temporary file's 0600."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0o077)  # reading it means setting it; restored at once
+    os.umask(mask)
+    return mask
 
 
 def read_parquet(path: Path):

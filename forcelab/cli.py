@@ -45,6 +45,12 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _path(text: str) -> Path:
+    if not text.strip():  # Path("") is the current directory
+        raise argparse.ArgumentTypeError(f"must name a path, got {text!r}")
+    return Path(text)
+
+
 def _boolean(text: str) -> bool:
     if text.lower() in ("1", "true", "yes", "on"):
         return True
@@ -76,7 +82,7 @@ def _parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a spec's whole grid into a run directory (resumable)")
     run.add_argument("spec", nargs="?", default=None,
                      help="a TOML spec or a preset name: paper (default), robustness, sensitivity")
-    run.add_argument("--out", required=True, type=Path, help="the run directory (created if missing)")
+    run.add_argument("--out", required=True, type=_path, help="the run directory (created if missing)")
     run.add_argument("--workers", type=_positive_int, default=None, help="parallel trials (default: all cores)")
     run.add_argument("--executor", default="local",
                      help="local (default): a process pool on this machine; ray: a Ray cluster")
@@ -94,9 +100,9 @@ def _parser() -> argparse.ArgumentParser:
 
     tune = sub.add_parser("tune", help="search one controller's gains and write a spec comparing them with the defaults")
     tune.add_argument("controller", help="the controller id")
-    tune.add_argument("--out", required=True, type=Path,
+    tune.add_argument("--out", required=True, type=_path,
                       help="the spec to write: the tuned gains as [gain_sets.tuned.<id>] and a grid of both gain sets")
-    tune.add_argument("--scratch", type=Path, default=None,
+    tune.add_argument("--scratch", type=_path, default=None,
                       help="keep the evaluation runs in this directory (default: a temporary one, removed at the end)")
     tune.add_argument("--gains", default=None, help="comma-separated gain names (default: the controller's tunable set)")
     tune.add_argument("--clearance-mm", type=float, nargs="+", default=[1.0, 0.5], help="clearances of the evaluation trials")
@@ -111,17 +117,17 @@ def _parser() -> argparse.ArgumentParser:
 
     view = sub.add_parser("view", help="a trial's Rerun recording, derived from its log if it has none, "
                                        "and with --spawn opened in a viewer")
-    view.add_argument("log", type=Path, help="a run directory (then TRIAL_ID), or a trial's .mcap log")
+    view.add_argument("log", type=_path, help="a run directory (then TRIAL_ID), or a trial's .mcap log")
     view.add_argument("trial_id", nargs="?", default=None, help="the trial, in a run directory")
     view.add_argument("--force", action="store_true",
                       help="derive the recording again from the log, replacing the one beside it")
     _viewer_flags(view, "open the recording in a Rerun viewer (the one listening on --viewer-port, or a new one)")
 
     report = sub.add_parser("report", help="metrics and the report of a run directory")
-    report.add_argument("rundir", type=Path, help="a run directory written by forcelab run")
+    report.add_argument("rundir", type=_path, help="a run directory written by forcelab run")
 
     trial = sub.add_parser("trial", help="one trial from flags, for exploring")
-    trial.add_argument("--out", required=True, type=Path, help="where its logs go (DIR/trials/<id>.mcap)")
+    trial.add_argument("--out", required=True, type=_path, help="where its logs go (DIR/trials/<id>.mcap)")
     for f in dataclasses.fields(TrialParams):
         if f.name in ("gains", "label", "gain_set"):  # gain sets live in specs
             continue

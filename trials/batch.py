@@ -26,16 +26,17 @@ import signal
 import socket
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from contract.files import MCAP_SUFFIX, METRICS, PARTIAL_SUFFIX, REPORT, RRD_SUFFIX, SPEC, TRIALS
+from contract.files import INDEX, MCAP_SUFFIX, METRICS, PARTIAL_SUFFIX, REPORT, RRD_SUFFIX, SPEC, TRIALS
 
 from . import pool
 from .errors import BadInput
 from .params import TrialParams
-from .rundir import (RunLock, log_outcome, read_index, trial_is_complete, trial_paths, write_atomically,
-                     write_index)
+from .rundir import (CorruptIndex, RunLock, log_outcome, read_index, trial_is_complete, trial_paths,
+                     write_atomically, write_index)
 from .spec import Spec, SpecError, parse
 
 EXECUTORS = ("local", "ray")
@@ -68,6 +69,10 @@ def check_rundir(rundir: Path) -> Path:
     rundir = Path(rundir).absolute()
     if rundir.exists() and not rundir.is_dir():
         raise BadInput(f"--out {rundir}: exists and is not a directory")
+    for parent in rundir.resolve().parents:  # resolved: RUNDIR/trials/.. is RUNDIR
+        # a run directory: its index, or its spec beside its trials (a spec file alone is any spec)
+        if (parent / INDEX).is_file() or ((parent / SPEC).is_file() and (parent / TRIALS).is_dir()):
+            raise BadInput(f"--out {rundir}: inside the run directory {parent}; use a directory outside it")
     try:
         (rundir / TRIALS).mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -97,7 +102,13 @@ def prepare(rundir: Path, spec: Spec, force: bool, recordings: bool | None = Non
     trials = spec.validate()
     wanted = {t.trial_id for t in trials}
     spec_path = rundir / SPEC
-    previous_rows = read_index(rundir)
+    try:
+        previous_rows = read_index(rundir)
+    except CorruptIndex:
+        if not force:
+            raise
+        (rundir / INDEX).unlink()  # as its message says: every trial runs again and is indexed anew
+        previous_rows = {}
     same_spec = False
     if spec_path.exists():
         try:
@@ -133,7 +144,23 @@ def prepare(rundir: Path, spec: Spec, force: bool, recordings: bool | None = Non
         if trial_id in wanted and row.get("status") in ("ok", "diverged") and trial_is_complete(
                 trial_paths(rundir, trial_id)[0]):
             done[trial_id] = row
+    if not force and _enter_logged(rundir, [t for t in trials if t.trial_id not in previous_rows], done):
+        write_index(rundir, done)
     return [t for t in trials if t.trial_id not in done], done, removed, spec.recordings
+
+
+def _enter_logged(rundir: Path, trials: list[TrialParams], rows: dict[str, dict]) -> int:
+    """Enter in ``rows`` each of ``trials`` (the ones the index lacks: it could not be written, or was
+    moved away) that has a complete log of its parameters, from the log's ``outcome`` record;
+    returns how many it entered."""
+    entered = 0
+    for params in trials:
+        mcap_path = trial_paths(rundir, params.trial_id)[0]
+        outcome = log_outcome(mcap_path, params) if mcap_path.exists() else None
+        if outcome is not None and outcome.get("status") in ("ok", "diverged") and trial_is_complete(mcap_path):
+            rows[params.trial_id] = index_row(params, {"trial_id": params.trial_id, "wall_s": None, **outcome})
+            entered += 1
+    return entered
 
 
 def _run_one(params: TrialParams, rundir: str, recording: bool, spawn: str | None) -> dict:
@@ -159,7 +186,7 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
     if address is not None:
         _check_ray_address(address)  # before the run directory is touched
     rundir = check_rundir(rundir)  # absolute: Ray workers run in directories of their own
-    with RunLock(rundir) as lock:
+    with RunLock(rundir) as lock, _writing(rundir):
         todo, rows, removed, recording = prepare(rundir, spec, force, recordings)
         summary = BatchSummary(total=len(todo) + len(rows), skipped=len(rows), removed=removed,
                                recordings=recording, stale_lock=lock.took_over)
@@ -190,6 +217,17 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
                 write_index(rundir, rows)
         summary.wall_s = time.perf_counter() - started
         return summary
+
+
+@contextmanager
+def _writing(rundir: Path):
+    """A run directory that cannot be written any more (made read-only, full, removed) ends the run
+    with one line naming the file; what was written before stays as it was."""
+    try:
+        yield
+    except OSError as error:
+        raise BadInput(f"--out {rundir}: cannot write {error.filename or 'there'} ({error.strerror or error}); "
+                       "what was written is kept, run again once it is writable") from None
 
 
 def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict]) -> int:

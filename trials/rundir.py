@@ -40,20 +40,29 @@ def trial_is_complete(mcap_path: Path) -> bool:
     return summary is not None and summary.statistics is not None and summary.statistics.message_count > 0
 
 
-def log_outcome(mcap_path: Path) -> dict | None:
+def log_outcome(mcap_path: Path, params: TrialParams | None = None) -> dict | None:
     """The ``outcome`` metadata record of a complete log (status, reason, stop_t_s, ticks, sim_s),
-    or None if the log has none or cannot be read."""
+    or None if the log has none or cannot be read, or (given ``params``) its ``trial`` record holds
+    other parameters: a log of the same id from another spec or a ``forcelab trial``."""
     import orjson
     from mcap.reader import make_reader
 
+    records = {}
     try:
         with open(mcap_path, "rb") as stream:
             for record in make_reader(stream).iter_metadata():
-                if record.name == "outcome":
-                    return {key: orjson.loads(text) for key, text in record.metadata.items()}
+                records[record.name] = record.metadata
+        outcome = {key: orjson.loads(text) for key, text in records["outcome"].items()}
+        logged = orjson.loads(records["trial"]["params"]) if params is not None else None
     except Exception:
         return None
-    return None
+    if params is not None and logged != orjson.loads(orjson.dumps(params.as_dict())):
+        return None
+    return outcome
+
+
+class CorruptIndex(BadInput):
+    """An index that exists but does not read as parquet."""
 
 
 # what a trial's run adds to its parameters (``runner.run_trial``'s row); stop_t_s and wall_s may be null
@@ -104,8 +113,9 @@ def read_index(rundir: Path) -> dict[str, dict]:
         try:
             frame = pl.read_parquet(stream)
         except Exception as error:
-            raise BadInput(f"{path}: unreadable index ({str(error).splitlines()[0]}); move it away or "
-                           "pass --force") from None
+            raise CorruptIndex(f"{path}: unreadable index ({str(error).splitlines()[0]}); move it away and run "
+                               "again to rebuild it from the trials' logs, or pass --force to delete it and run "
+                               "every trial again") from None
     return {row["trial_id"]: row for row in frame.to_dicts()}
 
 
