@@ -49,7 +49,7 @@ SPECS = {
     "recordings.toml": b"recordings = 'yes'\n" + GRID.encode(),
 }
 
-# (case id, command line with {run}, {spec:NAME}, {file}, {tmp} placeholders, expected text)
+# (case id, command line with {run}, {spec:NAME}, {file}, {tmp}, {empty} placeholders, expected text)
 CASES = [
     ("workers-zero", "run {spec:short.toml} --out {run} --workers 0", "--workers: must be an integer >= 1, got 0"),
     ("workers-text", "run {spec:short.toml} --out {run} --workers two", "must be an integer >= 1, got 'two'"),
@@ -80,6 +80,9 @@ CASES = [
     ("recordings-resume", "run {spec:short.toml} --out {run} --no-recordings", "--no-recordings: {run} was started with recordings = true"),
     ("out-file", "run {spec:short.toml} --out {file}", "exists and is not a directory"),
     ("out-under-file", "run {spec:short.toml} --out {file}/sub", "cannot create it"),
+    ("out-empty", "run {spec:short.toml} --out {empty}", "--out: must name a path, got ''"),
+    ("out-in-run-trials", "run {spec:short.toml} --out {run}/trials/x", "--out {run}/trials/x: inside the run directory {run}"),
+    ("out-in-run-report", "run {spec:short.toml} --out {run}/report", "inside the run directory {run}"),
     ("out-other-spec", "run {spec:other.toml} --out {run}", "holds a run of a different spec"),
     ("out-locked", "run {spec:short.toml} --out {run} --workers 1", "in use by another forcelab run (pid"),
     ("spawn-no-viewer", "run {spec:short.toml} --out {run} --spawn --viewer-port 9", "--spawn: no Rerun viewer is listening on port 9"),
@@ -91,6 +94,8 @@ CASES = [
     ("trial-switch-margin", "trial --out {tmp}/t --switch-margin-mm -1", "spec field switch_margin_mm must be >= 0, got -1.0"),
     ("trial-peg-tilt", "trial --out {tmp}/t --peg-tilt-deg 50", "spec field peg_tilt_deg must be within (-45, 45), got 50.0"),
     ("trial-out-file", "trial --out {file} --scene plate", "exists and is not a directory"),
+    ("trial-out-empty", "trial --out {empty} --scene plate", "--out: must name a path, got ''"),
+    ("trial-out-in-run", "trial --out {run}/trials --scene plate", "inside the run directory {run}"),
     ("trial-gain-set", "trial --out {tmp}/t --gain-set tuned", "unrecognized arguments: --gain-set"),
     ("trial-zero-md", "trial --out {tmp}/t --controller impedance --gains {zero_md}", "gains.md must be > 0"),
     ("trial-gains-json", "trial --out {tmp}/t --gains nope", "--gains: must be a JSON object of gain names"),
@@ -104,6 +109,7 @@ CASES = [
     ("view-not-a-log", "view {tmp}/fake.mcap", "fake.mcap: not an MCAP file (bad magic bytes)"),
     ("view-port", "view {run} plate-t1deg-impedance_inner-s0 --spawn --viewer-port 0", "--viewer-port: must be an integer >= 1, got 0"),
     ("report-missing", "report {tmp}/nowhere", "no such run directory"),
+    ("report-empty", "report {empty}", "rundir: must name a path, got ''"),
     ("report-file", "report {file}", "not a directory"),
     ("tune-controller", "tune pid --out {tmp}/g.toml", "controller must be one of"),
     ("tune-gain", "tune hybrid_pf --out {tmp}/g.toml --gains kpff", "kpff is not a gain of hybrid_pf"),
@@ -139,7 +145,7 @@ def command(template: str, ws: dict[str, Path]) -> list[str]:
     for word in template.split():
         if word.startswith("{spec:"):
             word = str(ws["tmp"] / word[len("{spec:"):-1])
-        word = word.format(run=ws["run"], file=ws["file"], tmp=ws["tmp"], zero_md='{"md":[0,0,0]}')
+        word = word.format(run=ws["run"], file=ws["file"], tmp=ws["tmp"], zero_md='{"md":[0,0,0]}', empty="")
         out.append(word)
     return out
 

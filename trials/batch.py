@@ -8,7 +8,10 @@
 A run owns its directory while it runs (``RunLock``): a second run into it is refused, a lock left
 by a dead run is taken over. Resuming: a trial counts as done when its index row says ok or
 diverged and its log still reads to its summary (a truncated copy is not done); an ``error`` row is
-run again (the software may have been fixed). A different spec in an existing RUNDIR is refused
+run again (the software may have been fixed); a trial without a row whose complete log holds its
+parameters is entered from the log's ``outcome`` record (an index that could not be written, or
+was moved away, loses no trial). An index that does not read is refused unless ``force``, which
+deletes it. A different spec in an existing RUNDIR is refused
 unless ``force``, which removes the previous spec's trials. A resumed run keeps the ``recordings``
 setting it started with (RUNDIR/spec.toml): a ``recordings`` argument that contradicts it is refused.
 The index is rewritten atomically after every trial, so a killed batch loses at most the trials in
