@@ -1,10 +1,10 @@
 """The ``forcelab`` command line.
 
     forcelab run [SPEC] --out RUNDIR [--workers N] [--executor local|ray] [--address A] [--force]
-                 [--spawn [--viewer-port P]] [--scale N] [--recordings | --no-recordings]
-    forcelab view RUNDIR TRIAL_ID | LOG.mcap [--force] [--spawn [--viewer-port P]]
+                 [--spawn [--viewer-port P]] [--scale N] [--large-grid] [--recordings | --no-recordings]
+    forcelab view RUNDIR TRIAL_ID[.mcap] | LOG.mcap [--force] [--spawn [--viewer-port P]]
     forcelab report RUNDIR
-    forcelab tune CONTROLLER --out SPEC.toml [--scratch DIR] [--gains a,b] [--clearance-mm ...] ...
+    forcelab tune CONTROLLER --out SPEC.toml [--scratch DIR] [--gains a,b] [--clearance-mm ...] [--large-grid] ...
     forcelab trial --out DIR [--controller ID] [--scene peg|plate] [--clearance-mm X] ... (any trial field)
 
 Exit status: 0 when every trial ran its course or diverged (a physical result), 1 when the software
@@ -24,6 +24,7 @@ from pathlib import Path
 
 from trials.errors import BadInput
 from trials.params import FIELD_HELP, TrialParams
+from trials.spec import GRID_LIMIT, PRESETS
 
 EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 DEFAULT_VIEWER_PORT = 9876
@@ -63,6 +64,24 @@ def _gains(text: str) -> dict:
     return value
 
 
+class _EitherFlag(argparse.BooleanOptionalAction):
+    """``--x`` or ``--no-x``; both in one command line contradict each other and are refused
+    (argparse alone would take the last)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = getattr(namespace, f"_{self.dest}_flag", None)
+        if given is not None and given != option_string:
+            raise argparse.ArgumentError(self, f"{given} and {option_string} contradict each other; give one")
+        setattr(namespace, f"_{self.dest}_flag", option_string)
+        super().__call__(parser, namespace, values, option_string)
+
+
+def _large_grid_flag(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--large-grid", action="store_true",
+                        help=f"run {what} more than {GRID_LIMIT} trials, refused without this flag (hours of "
+                             "the machine, gigabytes of logs)")
+
+
 def _viewer_flags(parser: argparse.ArgumentParser, spawn_help: str) -> None:
     parser.add_argument("--spawn", action="store_true", help=spawn_help)
     parser.add_argument("--viewer-port", type=_positive_int, default=DEFAULT_VIEWER_PORT,
@@ -75,7 +94,7 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a spec's whole grid into a run directory (resumable)")
     run.add_argument("spec", nargs="?", default=None,
-                     help="a TOML spec or a preset name: paper (default), robustness, sensitivity")
+                     help=f"a TOML spec or a preset name: {', '.join(PRESETS)} (default: paper)")
     run.add_argument("--out", required=True, type=Path, help="the run directory (created if missing)")
     run.add_argument("--workers", type=_positive_int, default=None, help="parallel trials (default: all cores)")
     run.add_argument("--executor", default="local",
@@ -86,8 +105,10 @@ def _parser() -> argparse.ArgumentParser:
                      help="run again from scratch, removing the trials of whatever spec RUNDIR held")
     _viewer_flags(run, "also stream each trial live to a Rerun viewer (started if none is listening)")
     run.add_argument("--scale", type=_positive_int, default=1,
-                     help="make a study N times denser: each grid's k seeds become k x N")
-    run.add_argument("--recordings", action=argparse.BooleanOptionalAction, default=None,
+                     help="make a study N times denser: each grid's k seeds become k x N (N times the "
+                          "trials; see --large-grid)")
+    _large_grid_flag(run, "a spec that names (at its --scale)")
+    run.add_argument("--recordings", action=_EitherFlag, default=None,
                      help="write (or not) each trial's Rerun recording beside its log (default: the spec's "
                           "recordings, true unless it says otherwise; a resumed run keeps the setting it started "
                           "with); forcelab view derives one later from the log")
@@ -108,11 +129,13 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--maxiter", type=int, default=2, help="differential evolution generations (>= 0)")
     tune.add_argument("--seed", type=int, default=0, help="the optimiser's seed (the trials use seed 0)")
     tune.add_argument("--workers", type=_positive_int, default=None, help="parallel trials per candidate")
+    _large_grid_flag(tune, "a search that needs (candidates x evaluation trials)")
 
     view = sub.add_parser("view", help="a trial's Rerun recording, derived from its log if it has none, "
                                        "and with --spawn opened in a viewer")
     view.add_argument("log", type=Path, help="a run directory (then TRIAL_ID), or a trial's .mcap log")
-    view.add_argument("trial_id", nargs="?", default=None, help="the trial, in a run directory")
+    view.add_argument("trial_id", nargs="?", default=None,
+                      help="the trial, in a run directory (its log's or recording's file name also names it)")
     view.add_argument("--force", action="store_true",
                       help="derive the recording again from the log, replacing the one beside it")
     _viewer_flags(view, "open the recording in a Rerun viewer (the one listening on --viewer-port, or a new one)")
@@ -130,7 +153,7 @@ def _parser() -> argparse.ArgumentParser:
                            help=f"{FIELD_HELP[f.name]} (default {f.default!r})")
     trial.add_argument("--gains", dest="gains", type=_gains, default=None,
                        help='gain overrides as JSON, e.g. \'{"kd_compliant": [100, 100, 1]}\'')
-    trial.add_argument("--recordings", action=argparse.BooleanOptionalAction, default=True,
+    trial.add_argument("--recordings", action=_EitherFlag, default=True,
                        help="write (or not) the trial's Rerun recording beside its log (default: write it)")
     return parser
 
@@ -145,7 +168,12 @@ def _run(args) -> int:
     from trials.batch import run_batch
     from trials.spec import load
 
-    spec = load(args.spec).scaled(args.scale)
+    spec = load(args.spec)
+    spec.check_size(args.scale, args.large_grid)  # before a trial is expanded
+    spec = spec.scaled(args.scale)
+    # building every trial to check it takes ~3 ms each: say how many before the wait
+    count = len(spec.trials())
+    print(f"forcelab run: {spec.name}: {count} trial{'s' * (count != 1)}, each built once to check it", flush=True)
     spec.validate()
     live = None
     if args.spawn:
@@ -156,6 +184,8 @@ def _run(args) -> int:
     counts = {"ok": 0, "diverged": 0, "error": 0}
 
     def start(summary) -> None:
+        print(f"forcelab run: {summary.total - summary.skipped} to run in {args.out}, {summary.skipped} already done",
+              flush=True)
         bars.append(tqdm(total=summary.total, initial=summary.skipped, unit="trial", desc=f"forcelab {spec.name}",
                          dynamic_ncols=True))
 
@@ -212,7 +242,7 @@ def _tune(args) -> int:
 
     from trials.batch import check_rundir
 
-    from .tune import Problem, check, fragment, tune
+    from .tune import Problem, check, fragment, search_trials, tune
 
     if args.maxiter < 0:
         raise BadInput(f"--maxiter must be >= 0, got {args.maxiter}")
@@ -226,6 +256,10 @@ def _tune(args) -> int:
     problem = Problem(args.controller, names, tuple(args.clearance_mm), tuple(args.misalignment_mm),
                       speed_mps=args.speed_mps, time_limit_s=args.time_limit_s)
     check(problem)
+    trials = search_trials(problem, args.popsize, args.maxiter)
+    if trials > GRID_LIMIT and not args.large_grid:
+        raise BadInput(f"--popsize {args.popsize} --maxiter {args.maxiter}: the search runs up to {trials} trials, "
+                       f"above the limit of {GRID_LIMIT}; pass --large-grid to run them")
     with tempfile.TemporaryDirectory(prefix="forcelab-tune-") as temporary:
         scratch = check_rundir(args.scratch) if args.scratch else Path(temporary)
         where = f"kept in {scratch}" if args.scratch else "in a temporary directory, removed at the end"
@@ -247,16 +281,19 @@ def _tune(args) -> int:
 
 def _view_log(args) -> Path:
     """The .mcap that ``forcelab view``'s arguments name."""
-    from contract.files import MCAP_SUFFIX, TRIALS
+    from contract.files import MCAP_SUFFIX, RRD_SUFFIX, TRIALS
 
     if args.log.is_dir():
         if args.trial_id is None:
             raise BadInput(f"{args.log}: a run directory; name the trial too (forcelab view RUNDIR TRIAL_ID)")
-        if Path(args.trial_id).name != args.trial_id or args.trial_id.startswith("."):
+        trial_id = args.trial_id
+        for suffix in (MCAP_SUFFIX, RRD_SUFFIX):  # a file name of the trial's, as a shell completes it
+            trial_id = trial_id.removesuffix(suffix)
+        if Path(trial_id).name != trial_id or trial_id.startswith(".") or not trial_id:
             raise BadInput(f"TRIAL_ID {args.trial_id!r}: not a trial id")
-        mcap = args.log / TRIALS / f"{args.trial_id}{MCAP_SUFFIX}"
+        mcap = args.log / TRIALS / f"{trial_id}{MCAP_SUFFIX}"
         if not mcap.is_file():
-            raise BadInput(f"{args.log}: no log of trial {args.trial_id!r} ({mcap} does not exist)")
+            raise BadInput(f"{args.log}: no log of trial {trial_id!r} ({mcap} does not exist)")
         return mcap
     if not args.log.exists():
         raise BadInput(f"{args.log}: no such run directory or log")
@@ -300,10 +337,22 @@ def _view(args) -> int:
     return EXIT_OK
 
 
+def _planned(rundir: Path) -> list[str] | None:
+    """The trial ids RUNDIR/spec.toml names, so the report can count those that never started (None
+    without a readable spec: the report says so itself)."""
+    from contract.files import SPEC
+    from trials.spec import parse
+
+    try:
+        return [t.trial_id for t in parse((rundir / SPEC).read_text(encoding="utf-8"), SPEC).trials()]
+    except (OSError, UnicodeDecodeError, BadInput):
+        return None
+
+
 def _report(args) -> int:
     from analysis.report import main as report_main
 
-    return report_main(str(args.rundir))
+    return report_main(str(args.rundir), planned=_planned(args.rundir))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -113,6 +113,14 @@ def objective(rows: list[dict], time_limit_s: float) -> float:
     return float(np.mean(costs))
 
 
+def search_trials(problem: Problem, popsize: int, maxiter: int) -> int:
+    """The most trials ``tune`` runs: the defaults and differential evolution's population (popsize x
+    gains) in its first generation and each of ``maxiter`` more, every candidate over the evaluation
+    trials (fewer when candidates repeat)."""
+    candidates = 1 + popsize * len(problem.names()) * (maxiter + 1)
+    return candidates * len(problem.clearances_mm) * len(problem.misalignments_mm)
+
+
 def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2, seed: int = 0,
          workers: int | None = None, log=None) -> Result:
     """Minimise the objective over ``problem``'s gains (see the module docstring)."""

@@ -16,6 +16,24 @@ from contract.vocabulary import CONTROLLER_IDS
 
 from .scenes import SCENE_KINDS
 
+# Bounds on what makes one trial long or large, each with its reason (a trial's duration and its
+# sensor delay are checked against its path when it is built, ``tasks.build``):
+#: simulated seconds of one trial, its path and hold together: 8 x the presets' longest trial (the
+#: paper's 7.2 s path at 10 mm/s), ~25 s of a core at the default physics and ~50 MB of log and
+#: recording (each ~0.4 MB per simulated second); the log is read whole by the analysis.
+MAX_TRIAL_S = 60.0
+#: 10 x the default 10: the convergence check (README, "Solver") finds 4 x substeps agreeing with
+#: the default within 5 %, so 10 x leaves room for a finer one; each substep costs its share of a
+#: trial's time (100: ~4 x the default's wall time).
+MAX_SUBSTEPS = 100
+#: 10 x the default 30, beyond the convergence check's 8 x; 300 costs ~3 x the default's wall time.
+MAX_SOLVER_ITERATIONS = 300
+#: the index and the logs' JSON records store the seed as a 64-bit integer.
+MAX_SEED = 2**63 - 1
+
+
+def _article(type_name: str) -> str:
+    return f"{'an' if type_name[0] in 'aeiou' else 'a'} {type_name}"
 
 
 def _param(default, help: str, **kw):
@@ -26,7 +44,7 @@ def _param(default, help: str, **kw):
 class TrialParams:
     controller: str = _param("impedance_inner", "the control law (a controller id)")
     scene: str = _param("peg", "a registered scene: peg (insertion, section 3.2), plate (contact stability, 3.3)")
-    seed: int = _param(0, "the seed of the sensor noise, the trial's only randomness")
+    seed: int = _param(0, "the seed of the sensor noise, the trial's only randomness (0 to 2**63 - 1)")
     # peg: the paper's Table 2 clearance. -14 mm of misalignment is chosen so that impedance
     # control's new reference rises ~1.4 cm above the original path (section 3.2.2): the paper does
     # not state it, so that result is calibrated.
@@ -39,13 +57,15 @@ class TrialParams:
     # 17.5 mm at 10 mm/s with 0.5 s ramps makes contact about 2 s after the start (section 3.2.2):
     # chosen to meet the paper's timing, so that result is calibrated too.
     approach_mm: float = _param(17.5, "distance of the start before the entry face or wall")
-    speed_mps: float = _param(0.01, "cruise speed of the desired path (0.5 s ramps)")
+    speed_mps: float = _param(
+        0.01, f"cruise speed of the desired path (0.5 s ramps; path and hold_s at most {MAX_TRIAL_S:g} s together)")
     press_mm: float = _param(15.0, "plate: how far X_d continues past the wall's face")
     force_n: float = _param(10.0, "plate: F_d along the push direction for the hybrid laws")
     switch_margin_mm: float = _param(
         5.0, "hybrid laws: the selection switch begins this far before the contact surface (the bore's entry "
         "face, the wall) along the approach axis (chosen: the paper gives none)")
-    hold_s: float = _param(1.0, "time the trial goes on after the desired path ends")
+    hold_s: float = _param(
+        1.0, f"time the trial goes on after the desired path ends (path and hold at most {MAX_TRIAL_S:g} s together)")
     friction: bool = _param(True, "joint friction (Coulomb with stiction, and viscous) in the plant")
     # 1e5 N/m: an aluminium peg and hole in a robotic insertion cell, the stiffest of the
     # 1e4-1e5 N/m pairs measured by Wilson & Pham, "Robotic Assembly across Multiple Contact
@@ -60,9 +80,12 @@ class TrialParams:
     # the signal chain of section 3.1; sources in sim2d/sensor.py
     sensor_adc_bits: int = _param(15, "the JR3's digitisation, bits over +-range (0: none)")
     sensor_dac_bits: int = _param(16, "the DAC -> dSPACE ADC analog path, bits over +-range (0: none)")
-    sensor_delay_ticks: int = _param(0, "whole control ticks between the sensor's sample and the controller")
-    substeps: int = _param(10, "physics substeps per 1 ms control tick")
-    solver_iterations: int = _param(30, "contact and joint solver iterations per substep")
+    sensor_delay_ticks: int = _param(
+        0, "whole control ticks between the sensor's sample and the controller (at most the trial's ticks: "
+        "a longer delay would show the controller nothing but its first reading)")
+    substeps: int = _param(10, f"physics substeps per 1 ms control tick (1 to {MAX_SUBSTEPS})")
+    solver_iterations: int = _param(
+        30, f"contact and joint solver iterations per substep (1 to {MAX_SOLVER_ITERATIONS})")
     model_mass_scale: float = _param(1.0, "the controller's believed masses and inertias over the true ones")
     # safety: a real cell's envelope. A trial that leaves it ends 'diverged', its log kept.
     fault_limit_s: float = _param(0.02, "how long a controller fault may persist before the trial ends diverged")
@@ -86,7 +109,7 @@ class TrialParams:
                 object.__setattr__(self, f.name, float(value))
                 value = float(value)
             if not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
-                raise ValueError(f"spec field {f.name} must be a {expected.__name__}, got {value!r}")
+                raise ValueError(f"spec field {f.name} must be {_article(expected.__name__)}, got {value!r}")
             if expected is float and not math.isfinite(value):
                 raise ValueError(f"spec field {f.name} must be finite, got {value!r}")
         if self.controller not in CONTROLLER_IDS:
@@ -108,11 +131,13 @@ class TrialParams:
             raise ValueError(f"spec field peg_tilt_deg must be within (-45, 45), got {self.peg_tilt_deg!r}")
         if self.sensor_delay_ticks < 0:
             raise ValueError(f"spec field sensor_delay_ticks must be >= 0, got {self.sensor_delay_ticks!r}")
-        for name in ("substeps", "solver_iterations"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"spec field {name} must be >= 1, got {getattr(self, name)!r}")
-        if self.seed < 0:
-            raise ValueError(f"spec field seed must be >= 0, got {self.seed!r}")
+        if self.hold_s > MAX_TRIAL_S:
+            raise ValueError(f"spec field hold_s must be <= {MAX_TRIAL_S:g} (the longest trial, s), got {self.hold_s!r}")
+        for name, most in (("substeps", MAX_SUBSTEPS), ("solver_iterations", MAX_SOLVER_ITERATIONS),
+                           ("seed", MAX_SEED)):
+            least = 0 if name == "seed" else 1
+            if not least <= getattr(self, name) <= most:
+                raise ValueError(f"spec field {name} must be from {least} to {most}, got {getattr(self, name)!r}")
 
     @property
     def trial_id(self) -> str:

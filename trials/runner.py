@@ -95,7 +95,6 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
     setup = build(params)
     plant = Plant(setup.arm, setup.scene, setup.q0, physics=setup.physics, sensor=setup.sensor, seed=params.seed)
     controller = make_controller(setup)
-    n_ticks = int(round(setup.duration_s / setup.physics.dt))
     recorder = None
     if record:
         mcap_path, rrd_path = trial_paths(rundir, params.trial_id)
@@ -162,7 +161,7 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
                                 f"from t = {fault_since:.3f} s", fault_since)
 
     try:
-        run_loop(plant, controller, setup.reference, n_ticks, on_tick)
+        run_loop(plant, controller, setup.reference, setup.n_ticks, on_tick)
         if tripped is not None:  # tripped in the trial's last ticks
             raise TrialDiverged(*tripped)
     except TrialDiverged as event:

@@ -22,6 +22,7 @@ deterministic; grid axes beyond scene, controller, clearance, tilt and seed join
 from __future__ import annotations
 
 import itertools
+import math
 import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -35,6 +36,11 @@ from .params import FIELD_NAMES, TrialParams
 TOP_LEVEL = ("name", "description", "recordings", "defaults", "gains", "gain_sets", "grid")
 ID_AXES = ("scene", "controller", "clearance_mm", "tilt_deg", "seed")
 PRESETS = ("paper", "claims", "gains", "robustness", "sensitivity", "stiffness")
+#: Trials a run may name without --large-grid: at the presets' ~1 s of a core per trial (their 3.4-7.2 s
+#: trials) and ~6 MB of log and recording each, 10 000 are hours of the machine and tens of GB, which a
+#: typo in an axis (or --scale) should not start unasked. The largest preset names 780 (stiffness).
+GRID_LIMIT = 10_000
+BOM = "\ufeff"
 
 
 class SpecError(BadInput):
@@ -79,6 +85,21 @@ class Spec:
                 seen[params.trial_id] = params
                 trials.append(params)
         return trials
+
+    def grid_size(self, scale: int = 1) -> int:
+        """How many trials the grids name, from their axes' lengths alone (nothing is expanded): the
+        sum of each grid's product, ``scale`` times denser in seeds (``scaled``). An upper bound of
+        ``len(trials())``, which runs a nominal point that several grids share once."""
+        return sum(math.prod(len(values) for values in grid.values()) for grid in self.grids) * scale
+
+    def check_size(self, scale: int = 1, large: bool = False) -> None:
+        """SpecError if the grids, ``scale`` times denser, name more than ``GRID_LIMIT`` trials and
+        ``large`` (``--large-grid``) does not confirm them: checked before any trial is expanded."""
+        size = self.grid_size(scale)
+        if size > GRID_LIMIT and not large:
+            scaled = f" at --scale {scale}" if scale != 1 else ""
+            raise SpecError(f"spec {self.name}: its grids name {size} trials{scaled}, above the limit of {GRID_LIMIT} "
+                            "(hours of the machine, gigabytes of logs); pass --large-grid to run them")
 
     def _gain_table(self, gain_set, controller: str) -> dict:
         if gain_set == "default":
@@ -176,6 +197,10 @@ def dumps(data: dict) -> str:
 
 
 def parse(text: str, source: str = "spec") -> Spec:
+    """A spec from its TOML text. A leading UTF-8 byte-order mark is dropped: TOML's grammar has none
+    (``tomllib`` refuses it as an invalid statement), but Windows editors write it, and it says nothing
+    but "UTF-8"."""
+    text = text.removeprefix(BOM)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:

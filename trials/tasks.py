@@ -16,7 +16,7 @@ from controllers.model import ik
 from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams
 from contract.records import check_section
 
-from .params import TrialParams
+from .params import MAX_TRIAL_S, TrialParams
 from .scenes import SCENE_KINDS
 from .trajectory import cruise_distance, cruise_duration
 
@@ -49,6 +49,11 @@ class TrialSetup:
         distance = math.sqrt(sum(d * d for d in delta))
         object.__setattr__(self, "_path", (x0, [d / distance for d in delta], distance))
 
+    @property
+    def n_ticks(self) -> int:
+        """The control ticks the trial runs for."""
+        return int(round(self.duration_s / self.physics.dt))
+
     def reference(self, t: float) -> C.Reference:
         x0, u, distance = self._path
         s, sd, sdd = cruise_distance(distance, self.params.speed_mps, RAMP_S, t)
@@ -78,8 +83,16 @@ def build(params: TrialParams) -> TrialSetup:
     C.make_controller(params.controller, model, task, physics.dt, params.gains)  # validates the gains
     distance = float(np.linalg.norm(end - start))
     duration = cruise_duration(distance, params.speed_mps, RAMP_S) + params.hold_s
-    return TrialSetup(params, arm, arm_record, scene, physics, sensor, model, task, ik(model, start), start, end,
-                      force, duration)
+    if duration > MAX_TRIAL_S:
+        raise ValueError(f"the trial would last {duration:.4g} s (a {distance * 1000:.3g} mm path at speed_mps "
+                         f"{params.speed_mps:g}, then hold_s {params.hold_s:g}), above the limit of {MAX_TRIAL_S:g} s; "
+                         "raise speed_mps or shorten the path or the hold")
+    setup = TrialSetup(params, arm, arm_record, scene, physics, sensor, model, task, ik(model, start), start, end,
+                       force, duration)
+    if params.sensor_delay_ticks > setup.n_ticks:
+        raise ValueError(f"spec field sensor_delay_ticks must be at most the trial's {setup.n_ticks} ticks (the "
+                         f"controller would see only its first reading), got {params.sensor_delay_ticks}")
+    return setup
 
 
 def make_controller(setup: TrialSetup) -> C.Controller:
