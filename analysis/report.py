@@ -8,8 +8,10 @@ condition; a section per scene with an index) and the cross-trial figures, the m
 (controllers x clearances / tilts), every trial's metrics, the metric definitions
 (from ``analysis.registry.METRICS``), what is missing, and the run's provenance.
 
-``main(rundir)`` is the ``forcelab report RUNDIR`` command: metrics, report, a short summary;
-returns 0 (1 when logs are missing), or prints ``forcelab report: <reason>`` to stderr and returns 2
+``main(rundir, planned)`` is the ``forcelab report RUNDIR`` command: metrics, report, a short summary;
+``planned`` is the trial ids the run's spec names (the caller expands it: analysis reads no spec), so
+trials that never started are counted too. Returns 0 (1 when logs are missing or trials never
+started), or prints ``forcelab report: <reason>`` to stderr and returns 2
 for a run directory that is missing or holds nothing to analyse.
 """
 
@@ -177,10 +179,21 @@ def group_blocks(tables: list, title: str) -> list[Block]:
                            f"as if it were nominal (trials per column: {trials})."), table(headers, rows)]
 
 
-def missing_blocks(metrics: pl.DataFrame, run_problems: list[str]) -> list[Block]:
+def never_started(metrics: pl.DataFrame, planned: list[str] | None) -> list[str]:
+    """The planned trials with neither an index row nor a log (a run stopped before them)."""
+    seen = set(metrics["trial_id"].to_list())
+    return [t for t in planned or () if t not in seen]
+
+
+def missing_blocks(metrics: pl.DataFrame, run_problems: list[str], unstarted: list[str], planned: int
+                   ) -> list[Block]:
     blocks: list[Block] = []
     if run_problems:
         blocks.append(table(("run directory",), [[x] for x in run_problems]))
+    if unstarted:
+        blocks.append(p(f"{len(unstarted)} of the spec's {planned} trials never started (no index row, no log; "
+                        "forcelab run again runs them):"))
+        blocks.append(table(("trial",), [[t] for t in unstarted]))
     indexed = metrics.filter(pl.col("status").is_in(["partial", "unindexed"]).not_())
     no_log = indexed.filter(pl.col("log") != "complete")
     if no_log.height:
@@ -391,16 +404,18 @@ def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block
 
 
 def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.DataFrame,
-                 run_problems: list[str]) -> list[Block]:
+                 run_problems: list[str], planned: list[str] | None = None) -> list[Block]:
     n = metrics.height
     complete = metrics.filter(pl.col("log") == "complete").height
     diverged = metrics.filter(pl.col("status") == "diverged").height
     errored = metrics.filter(pl.col("status") == "error").height
     missing = metrics.filter(pl.col("log") == "missing").height
+    unstarted = never_started(metrics, planned)
+    not_run = f"; {len(unstarted)} of the spec's {len(planned)} never started" if unstarted else ""
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     blocks = [h(1, f"forcelab report: {rundir.name}"),
               p(f"{n} trials ({complete} complete logs, {missing} without a log; {diverged} diverged, "
-                f"{errored} error). "
+                f"{errored} error{not_run}). "
                 f"Written {stamp} from the MCAP logs in {rundir / 'trials'} alone. "
                 "Lengths in the tables are in mm; stored values (metrics.parquet) are SI.")]
     blocks += [h(2, "Claims of the paper"), *claims_blocks(claims, metrics)]
@@ -413,15 +428,17 @@ def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.Data
     blocks += metric_tables(metrics, "plate")
     blocks += [h(2, "Every trial"), details(f"all {n} trials", [trials_table(metrics)])]
     blocks += [h(2, "Metric definitions"), definitions_block()]
-    blocks += [h(2, "What is missing"), *missing_blocks(metrics, run_problems)]
+    blocks += [h(2, "What is missing"), *missing_blocks(metrics, run_problems, unstarted, len(planned or ()))]
     blocks += [h(2, "Provenance"), *provenance_blocks(rundir, metrics)]
     return blocks
 
 
-def write_report(rundir: str | Path, metrics: pl.DataFrame | None = None) -> dict[str, Any]:
+def write_report(rundir: str | Path, metrics: pl.DataFrame | None = None,
+                 planned: list[str] | None = None) -> dict[str, Any]:
     """Write ``RUNDIR/report/index.html``, ``report.md`` and the figures beside them.
 
     metrics: the metrics table (default: ``RUNDIR/metrics.parquet`` if present, else computed).
+    planned: the trial ids of the run's spec (None: unknown; trials never started go uncounted).
     Returns {"html": path, "markdown": path, "figures": [paths], "claims": claims table}.
     Raises RunDirError if ``rundir`` is not a run directory.
     """
@@ -433,7 +450,7 @@ def write_report(rundir: str | Path, metrics: pl.DataFrame | None = None) -> dic
     out = rundir / "report"
     out.mkdir(exist_ok=True)
     claims = claims_table(metrics)
-    blocks = build_blocks(rundir, out, metrics, claims, files.problems)
+    blocks = build_blocks(rundir, out, metrics, claims, files.problems, planned)
     html_path, md_path = out / "index.html", out / "report.md"
     _atomic_write(html_path, render_html(f"forcelab report: {rundir.name}", blocks))
     _atomic_write(md_path, render_markdown(blocks))
@@ -447,14 +464,15 @@ def _walk(blocks: Iterable[Block]) -> Iterable[Block]:
         yield from _walk(block.children)
 
 
-def main(rundir: str) -> int:
+def main(rundir: str, planned: list[str] | None = None) -> int:
     """``forcelab report RUNDIR``: metrics.parquet, the report, a summary. 0; 1 when trials of the
-    index have no complete log (missing, partial or damaged: the report covers them as such); 2 with
+    index have no complete log (missing, partial or damaged: the report covers them as such) or
+    trials of ``planned`` never started; 2 with
     one line on stderr when RUNDIR is missing or not a run directory (or cannot be written)."""
     started = time.perf_counter()
     try:
         metrics = compute_metrics(rundir)
-        written = write_report(rundir, metrics)
+        written = write_report(rundir, metrics, planned)
     except RunDirError as error:
         print(f"forcelab report: {error}", file=sys.stderr)
         return 2
@@ -470,19 +488,22 @@ def main(rundir: str) -> int:
     no_log = metrics.filter(pl.col("log") == "missing", pl.col("status") != "error").height
     incomplete = metrics.filter(pl.col("log").is_in(["partial", "damaged", "unreadable"])).height
     complete = metrics.filter(pl.col("log") == "complete").height
+    unstarted = len(never_started(metrics, planned))
     counts = tally(written["claims"])
     verdicts = ", ".join(f"{counts[v]} {v}" for v in TESTS)
     apart = ", ".join(f"{counts[v]} {v}" for v in (CALIBRATED, NOT_TESTED))
     print(f"forcelab report: {n} trials analysed ({complete} complete logs, {incomplete} incomplete, "
           f"{no_log} missing; {diverged} diverged, {errored} error) in "
           f"{time.perf_counter() - started:.1f} s")
+    if unstarted:
+        print(f"  {unstarted} of the spec's {len(planned)} trials never started")
     print(f"  claims tested: {verdicts} ({apart})")
     print(f"  wrote {Path(rundir) / 'metrics.parquet'}")
     print(f"  wrote {written['html']} and {written['markdown'].name} "
           f"({len(written['figures'])} figures)")
-    if no_log or incomplete:
-        print(f"forcelab report: {no_log + incomplete} trials have no complete log; run forcelab run again "
-              "to finish them", file=sys.stderr)
+    if no_log or incomplete or unstarted:
+        print(f"forcelab report: {no_log + incomplete + unstarted} trials have no complete log; run forcelab run "
+              "again to finish them", file=sys.stderr)
         return 1
     return 0
 
