@@ -2,13 +2,13 @@
 
 ``read_trial(path)`` returns a ``TrialLog``:
 
-- ``topics``: one ``polars.DataFrame`` per topic of DESIGN.md's table that has messages, in
+- ``topics``: one ``polars.DataFrame`` per tick topic (docs/log-format.md) that has messages, in
   time order. Column ``t`` is the message log time in seconds (float64; the log stores integer
   nanoseconds of simulation time), then one column per field. Numbers are ``Float64`` (JSON
   ``null``, written for non-finite values, reads as null), booleans ``Boolean``. A list field
   ``name`` of k numbers becomes k columns ``name0 .. name{k-1}``: ``/joint_state`` has
   ``q0 q1 q2 qd0 qd1 qd2 tau0 tau1 tau2 tau_friction0 tau_friction1 tau_friction2``,
-  ``/selection`` has ``s0 s1 s2`` (over y, z, theta). Fields beyond DESIGN's are kept by the
+  ``/selection`` has ``s0 s1 s2`` (over y, z, theta). Fields beyond those of ``DESIGN_TOPICS`` are kept by the
   same rules. ``/scene`` (Foxglove's) is decoded only when asked for, as the lines it draws: one
   row per line of each entity of each message, columns ``t``, ``entity`` (``arm``,
   ``environment/<name>``) and ``y``, ``z`` (lists of the line's points in world Y, Z [m]).
@@ -349,7 +349,7 @@ def _metadata(records: dict[str, dict[str, str]], name: str, problems: list[str]
 def read_trial(path: str | Path, topics: Iterable[str] | None = None) -> TrialLog:
     """Read one trial's MCAP log into polars (see the module docstring).
 
-    topics: the topics to decode; default: DESIGN.md's seven. Missing ones are reported in
+    topics: the topics to decode; default: every tick topic (``DESIGN_TOPICS``). Missing ones are reported in
     ``problems``.
     """
     path = Path(path)

@@ -60,7 +60,7 @@ def trial_id(tr: Trial) -> str:
 
 @metric("controller", "", pl.Utf8)
 def controller(tr: Trial) -> str:
-    """The control law's id (DESIGN.md's controller table), from the trial's parameters."""
+    """The control law's id (one of ``contract.vocabulary.CONTROLLER_IDS``), from the trial's parameters."""
     return str(tr.param("controller"))
 
 
@@ -609,16 +609,16 @@ DESIGN_COLUMNS = (
     "switch_time_s", "switch_transient_n", "steady_force_error_n", "max_penetration_m",
     "tracking_rmse_m", "alignment_time_s", "final_tilt_deg", "contact_losses",
 )
-#: The columns that test the paper's mechanisms, after DESIGN's.
+#: The columns that test the paper's mechanisms, after ``DESIGN_COLUMNS``.
 MECHANISM_COLUMNS = (
     "switch_torque_jump_nm", "peak_torque_nm", "torque_ripple_nm", "in_contact_fraction",
     "force_ripple_n", "realised_stiffness_n_per_m", "realised_damping_ns_per_m", "realised_mass_kg",
     "target_stiffness_n_per_m", "target_damping_ns_per_m", "target_mass_kg",
 )
 if tuple(METRICS) != DESIGN_COLUMNS + MECHANISM_COLUMNS:
-    raise RuntimeError("METRICS must register DESIGN.md's columns, then the mechanisms', in order")
+    raise RuntimeError("METRICS must register DESIGN_COLUMNS, then MECHANISM_COLUMNS, in order")
 
-#: Columns beyond DESIGN's: parameters the claims need, and the row's bookkeeping.
+#: Columns beyond the metrics: parameters the claims need, and the row's bookkeeping.
 EXTRA_COLUMNS: dict[str, Any] = {
     "label": pl.Utf8, "friction": pl.Boolean, "sensor_noise_n": pl.Float64,
     "env_stiffness_n_per_m": pl.Float64, "misalignment_mm": pl.Float64,

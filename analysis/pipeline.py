@@ -161,7 +161,7 @@ def _previous(path: Path) -> dict[str, dict[str, Any]]:
 
 
 def frame_of(rows: list[dict[str, Any]]) -> pl.DataFrame:
-    """Rows as a DataFrame with metrics.parquet's schema (DESIGN columns first)."""
+    """Rows as a DataFrame with metrics.parquet's schema (``DESIGN_COLUMNS`` first)."""
     columns = {name: [row.get(name) for row in rows] for name in SCHEMA}
     return pl.DataFrame(columns, schema=SCHEMA)
 

@@ -14,7 +14,7 @@ and count once. Definitions:
   whose coverage 1 - 2 P(Bin(n, 1/2) < j) is at least 95 %; with too few values for 95 %
   (n < 6) the interval is [min, max] and its coverage, 1 - 2^(1-n), is stated beside it.
 - ranking per condition (``RANKING_RULE``): higher success rate first, then lower median peak
-  contact force, then lower median insertion time (null last), then DESIGN.md's controller order;
+  contact force, then lower median insertion time (null last), then the order of ``CONTROLLER_IDS``;
   controllers equal on all three keys share a rank.
 - nominal value of an axis: its most frequent value in the run (in a one-at-a-time sweep, the
   value every other sweep holds it at); an axis with all values equally frequent has none.

@@ -8,7 +8,7 @@ Prints ``name value unit`` lines:
 - ``recorder_mcap_us_per_tick``: the same with ``rrd_path=None`` (MCAP only);
   ``recorder_rerun_us_per_tick``: the difference, i.e. Rerun's share.
 - ``tick_construction_us``: building one ``Tick`` from numpy arrays (the runner's cost).
-- ``read_messages_per_s``: ``analysis.logs.read_trial`` on the 5 s log (7 topics x 5000 ticks),
+- ``read_messages_per_s``: ``analysis.logs.read_trial`` on the 5 s log (every tick topic x 5000 ticks),
   ``read_trial_ms`` its time.
 
 The trial: 1 kHz, an approach, contact at 2 s, insertion; smooth poses, noisy sensor, the

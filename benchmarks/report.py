@@ -8,9 +8,9 @@
   mtime), index entry and analysis code are unchanged are reused, and so are the per-trial
   figures drawn from them (``analysis.figures.figure_key``); the cross-trial figures are redrawn.
 - ``metrics_cold_s`` / ``write_report_s``: the two parts of report_paper_s.
-- ``mcap_read_msgs_per_s``: ``analysis.logs.read_trial`` over every log of RUNDIR (all seven
-  DESIGN topics), messages decoded per second; ``mcap_read_metric_topics_msgs_per_s`` the same
-  for the five topics the metrics read.
+- ``mcap_read_msgs_per_s``: ``analysis.logs.read_trial`` over every log of RUNDIR (every tick
+  topic), messages decoded per second; ``mcap_read_metric_topics_msgs_per_s`` the same
+  for the topics the metrics read (``analysis.metrics.TOPICS``).
 
 Target: report_paper_s <= 15 on this 2-core machine for the paper run (64 trials of 5-7 s at
 1 kHz). Run: ``python benchmarks/report.py RUNDIR`` (it rewrites RUNDIR/metrics.parquet and

@@ -193,7 +193,7 @@ def test_rank_ties_share_a_rank():
              "insertion_time_s": 1.0} for c in ("implicit", "joint_pd")]
     ranked = studies.rank(studies.aggregate(_table(rows)))
     assert ranked["rank"].to_list() == [1, 1]
-    assert ranked["controller"].to_list() == ["joint_pd", "implicit"]  # DESIGN.md's order
+    assert ranked["controller"].to_list() == ["joint_pd", "implicit"]  # CONTROLLER_IDS' order
 
 
 def test_non_study_and_nominal_and_tolerance():

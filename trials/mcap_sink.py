@@ -1,8 +1,8 @@
-"""The MCAP sink of a trial recorder: the log that is the source of truth (DESIGN.md).
+"""The MCAP sink of a trial recorder: the log that is the source of truth (docs/log-format.md).
 
 Lifecycle: ``McapSink(path, metadata, environment)`` writes the header, the schemas and
 channels, the ``trial`` metadata record and the static Foxglove scene, and puts them on disk
-at once; ``write_block(block)`` adds one chunk of ticks (7 DESIGN topics per tick plus the
+at once; ``write_block(block)`` adds one chunk of ticks (a message on each tick topic plus the
 Foxglove arm every ``scene_every`` ticks) and flushes it as one zstd chunk; ``finish()``
 writes the summary and footer; ``close()`` drops the file unfinished.
 
