@@ -16,7 +16,7 @@ import pytest
 from trials.batch import run_batch
 from forcelab.cli import main
 from trials.rundir import RunLock
-from trials.spec import parse
+from trials.spec import PRESETS, load, parse
 
 SHORT = """
 [defaults]
@@ -47,6 +47,14 @@ SPECS = {
     "short_path.toml": b"[defaults]\nscene = 'plate'\napproach_mm = 1.0\npress_mm = 1.0\n" + GRID.encode(),
     "other.toml": SHORT.replace("[1.0, 2.0]", "[3.0]").encode(),
     "recordings.toml": b"recordings = 'yes'\n" + GRID.encode(),
+    "delay.toml": SHORT.replace("[[grid]]", "sensor_delay_ticks = 1000000000\n[[grid]]").encode(),
+    "delay_fraction.toml": b"[defaults]\nsensor_delay_ticks = 2.5\n" + GRID.encode(),
+    "hold.toml": b"[defaults]\nhold_s = 1e9\n" + GRID.encode(),
+    "slow.toml": b"[defaults]\nspeed_mps = 1e-5\n" + GRID.encode(),
+    "substeps.toml": b"[defaults]\nsubsteps = 100000\n" + GRID.encode(),
+    # 10^6 trials: refused from the axes' lengths, before one is expanded (which would take minutes)
+    "million.toml": ("[defaults]\nscene = 'plate'\n" + GRID + "seed = [" + ", ".join(map(str, range(1000))) + "]\ntilt_deg = ["
+                     + ", ".join(f"{t}.0" for t in range(1000)) + "]\n").encode(),
 }
 
 # (case id, command line with {run}, {spec:NAME}, {file}, {tmp} placeholders, expected text)
@@ -54,6 +62,8 @@ CASES = [
     ("workers-zero", "run {spec:short.toml} --out {run} --workers 0", "--workers: must be an integer >= 1, got 0"),
     ("workers-text", "run {spec:short.toml} --out {run} --workers two", "must be an integer >= 1, got 'two'"),
     ("scale-zero", "run {spec:short.toml} --out {run} --scale 0", "--scale: must be an integer >= 1, got 0"),
+    ("scale-large", "run {spec:short.toml} --out {run} --scale 100000", "its grids name 200000 trials at --scale 100000, above the limit of 10000"),
+    ("grid-large", "run {spec:million.toml} --out {run}", "its grids name 1000000 trials, above the limit of 10000 (hours of the machine, gigabytes of logs); pass --large-grid"),
     ("executor", "run {spec:short.toml} --out {run} --executor slurm", "--executor must be one of local, ray, got 'slurm'"),
     ("address-alone", "run {spec:short.toml} --out {run} --address 127.0.0.1:6379", "--address 127.0.0.1:6379: only with --executor ray"),
     ("address-form", "run {spec:short.toml} --out {run} --executor ray --address nowhere", "--address must be HOST:PORT"),
@@ -75,8 +85,14 @@ CASES = [
     ("spec-gain-set", "run {spec:gain_set.toml} --out {run}", "gain_set 'tuned' is not defined"),
     ("spec-stop", "run {spec:stop.toml} --out {run}", "protective_stop_n must be >= 0, got -5.0"),
     ("spec-path", "run {spec:short_path.toml} --out {run}", "speed_mps 0.01 cannot be reached on a 2 mm path"),
+    ("spec-delay", "run {spec:delay.toml} --out {run}", "spec field sensor_delay_ticks must be at most the trial's 1250 ticks (the controller would see only its first reading), got 1000000000"),
+    ("spec-int", "run {spec:delay_fraction.toml} --out {run}", "spec field sensor_delay_ticks must be an int, got 2.5"),
+    ("spec-hold", "run {spec:hold.toml} --out {run}", "spec field hold_s must be <= 60 (the longest trial, s), got 1000000000.0"),
+    ("spec-duration", "run {spec:slow.toml} --out {run}", "the trial would last 5702 s (a 57 mm path at speed_mps 1e-05, then hold_s 1), above the limit of 60 s"),
+    ("spec-substeps", "run {spec:substeps.toml} --out {run}", "spec field substeps must be from 1 to 100, got 100000"),
     ("spec-recordings", "run {spec:recordings.toml} --out {run}", "spec: recordings must be true or false, got 'yes'"),
     ("recordings-value", "run {spec:short.toml} --out {run} --recordings=no", "--recordings/--no-recordings: ignored explicit argument 'no'"),
+    ("recordings-both", "run {spec:short.toml} --out {run} --recordings --no-recordings", "--recordings and --no-recordings contradict each other"),
     ("recordings-resume", "run {spec:short.toml} --out {run} --no-recordings", "--no-recordings: {run} was started with recordings = true"),
     ("out-file", "run {spec:short.toml} --out {file}", "exists and is not a directory"),
     ("out-under-file", "run {spec:short.toml} --out {file}/sub", "cannot create it"),
@@ -85,7 +101,10 @@ CASES = [
     ("spawn-no-viewer", "run {spec:short.toml} --out {run} --spawn --viewer-port 9", "--spawn: no Rerun viewer is listening on port 9"),
     ("trial-controller", "trial --out {tmp}/t --controller nope", "controller must be one of"),
     ("trial-negative", "trial --out {tmp}/t --clearance-mm -1", "clearance_mm must be a finite number > 0, got -1.0"),
-    ("trial-iterations", "trial --out {tmp}/t --solver-iterations 0", "spec field solver_iterations must be >= 1, got 0"),
+    ("trial-iterations", "trial --out {tmp}/t --solver-iterations 0", "spec field solver_iterations must be from 1 to 300, got 0"),
+    ("trial-iterations-max", "trial --out {tmp}/t --solver-iterations 100000", "spec field solver_iterations must be from 1 to 300, got 100000"),
+    ("trial-seed-max", "trial --out {tmp}/t --seed 100000000000000000000", "spec field seed must be from 0 to 9223372036854775807"),
+    ("trial-recordings-both", "trial --out {tmp}/t --no-recordings --recordings", "--no-recordings and --recordings contradict each other"),
     ("trial-adc-bits", "trial --out {tmp}/t --sensor-adc-bits 40", "spec field sensor_adc_bits must be from 0 (none) to 32, got 40"),
     ("trial-damping", "trial --out {tmp}/t --env-damping-ratio -1", "spec field env_damping_ratio must be >= 0, got -1.0"),
     ("trial-switch-margin", "trial --out {tmp}/t --switch-margin-mm -1", "spec field switch_margin_mm must be >= 0, got -1.0"),
@@ -98,6 +117,7 @@ CASES = [
     ("view-missing", "view {tmp}/nowhere", "{tmp}/nowhere: no such run directory or log"),
     ("view-no-trial-id", "view {run}", "a run directory; name the trial too"),
     ("view-unknown-trial", "view {run} plate-t9deg-impedance_inner-s0", "no log of trial 'plate-t9deg-impedance_inner-s0'"),
+    ("view-unknown-trial-file", "view {run} plate-t9deg-impedance_inner-s0.mcap", "no log of trial 'plate-t9deg-impedance_inner-s0' ("),
     ("view-trial-id-path", "view {run} ../../notes", "TRIAL_ID '../../notes': not a trial id"),
     ("view-not-mcap", "view {file}", "not a .mcap log (nor a run directory)"),
     ("view-log-and-id", "view {tmp}/fake.mcap plate-t1deg-impedance_inner-s0", "only with a run directory"),
@@ -108,6 +128,7 @@ CASES = [
     ("tune-controller", "tune pid --out {tmp}/g.toml", "controller must be one of"),
     ("tune-gain", "tune hybrid_pf --out {tmp}/g.toml --gains kpff", "kpff is not a gain of hybrid_pf"),
     ("tune-clearance", "tune hybrid_pf --out {tmp}/g.toml --clearance-mm -1", "--clearance-mm must be > 0"),
+    ("tune-large", "tune hybrid_pf --out {tmp}/g.toml --maxiter 100000", "the search runs up to 3200036 trials, above the limit of 10000; pass --large-grid"),
 ]
 
 
@@ -197,3 +218,69 @@ def test_a_read_only_run_directory_is_one_line_exit_2(workspace):
     assert result.returncode == 2, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and "not writable" in result.stderr, result.stderr
     assert snapshot(run) == before
+
+
+def test_run_help_lists_every_preset(capsys):
+    assert main(["run", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse wraps the help
+    assert all(name in text for name in PRESETS), text
+
+
+def test_a_spec_with_a_byte_order_mark_is_read(tmp_path):
+    """As other tools read UTF-8 with a BOM (Windows editors write one): the mark is not content."""
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbfname = 'bom'\n" + GRID.encode())
+    spec = load(str(path))
+    assert spec.name == "bom" and [t.controller for t in spec.trials()] == ["impedance_inner"]
+    assert not spec.text.startswith("\ufeff")  # nor does RUNDIR/spec.toml get one
+
+
+def test_view_takes_the_trial_s_file_name(workspace, capsys):
+    """``forcelab view RUNDIR <id>.mcap``, as a shell completes it, names the trial <id>."""
+    before = snapshot(workspace["tmp"])
+    for name in ("plate-t1deg-impedance_inner-s0.mcap", "plate-t1deg-impedance_inner-s0.rrd"):
+        assert main(["view", str(workspace["run"]), name]) == 0, capsys.readouterr().err
+        assert "plate-t1deg-impedance_inner-s0.rrd exists, kept" in capsys.readouterr().out
+    assert snapshot(workspace["tmp"]) == before
+
+
+def test_a_large_grid_runs_when_confirmed_and_the_count_comes_before_the_first_trial(
+        workspace, tmp_path, capsys, monkeypatch):
+    """With the limit lowered to 1, the 2-trial spec needs --large-grid; the run says how many
+    trials there are before the first one starts."""
+    import trials.runner
+    import trials.spec
+
+    monkeypatch.setattr(trials.spec, "GRID_LIMIT", 1)
+    out = tmp_path / "run"
+    cli = ["run", str(workspace["tmp"] / "short.toml"), "--out", str(out), "--workers", "1", "--no-recordings"]
+    assert main(cli) == 2
+    assert "pass --large-grid" in capsys.readouterr().err and not out.exists()
+    real, printed = trials.runner.run_trial, []
+
+    def first_trial(*args, **kwargs):
+        printed.append(capsys.readouterr().out)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(trials.runner, "run_trial", first_trial)
+    assert main([*cli, "--large-grid"]) == 0
+    assert "short.toml: 2 trials" in printed[0] and "2 to run in" in printed[0], printed[0]
+
+
+def test_the_report_of_a_half_killed_run_counts_the_trials_that_never_started(workspace, tmp_path, capsys):
+    """A run killed before its second trial: one index row and one log for a spec of two."""
+    import polars as pl
+
+    run = tmp_path / "run"
+    shutil.copytree(workspace["run"], run)
+    index = pl.read_parquet(run / "index.parquet")
+    index.filter(pl.col("trial_id") == "plate-t1deg-impedance_inner-s0").write_parquet(run / "index.parquet")
+    for path in (run / "trials").glob("plate-t2deg-*"):
+        path.unlink()
+    assert main(["report", str(run)]) == 1
+    captured = capsys.readouterr()
+    assert "1 of the spec's 2 trials never started" in captured.out, captured.out
+    assert "1 trials have no complete log" in captured.err
+    text = (run / "report" / "report.md").read_text()
+    assert "1 of the spec's 2 never started" in text
+    assert "1 of the spec's 2 trials never started" in text and "plate-t2deg-impedance_inner-s0" in text
