@@ -33,6 +33,13 @@ def test_the_documents_point_outside_the_repository_nowhere():
         assert not re.search(r"\bissue \d+", text, re.I), document.name
 
 
+def test_the_code_cites_no_document_the_repository_lacks():
+    """Comments and docstrings point at docs/, not at a design file kept outside the repository."""
+    for path in sorted(ROOT.rglob("*.py")):
+        if ".git" not in path.parts and path != Path(__file__).resolve():  # this file names it to refuse it
+            assert "DESIGN.md" not in path.read_text(), f"{path.relative_to(ROOT)} cites DESIGN.md"
+
+
 def test_the_documented_law_runs_on_the_plant():
     """The 'add a law' example of docs/architecture.md, executed as written: built like any law and
     stepped on the plant, it holds the arm where it started."""
