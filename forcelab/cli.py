@@ -8,8 +8,8 @@
     forcelab trial --out DIR [--controller ID] [--scene peg|plate] [--clearance-mm X] ... (any trial field)
 
 Exit status: 0 when every trial ran its course or diverged (a physical result), 1 when the software
-failed on some trial (or ``report`` found logs missing), 2 on bad input (one line on stderr naming
-the field and the value; nothing already written is lost), 130 on Ctrl-C.
+failed on some trial (or ``report`` found logs missing or trials never started), 2 on bad input (one
+line on stderr naming the field and the value; nothing already written is lost), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
