@@ -15,7 +15,7 @@ from typing import Any
 from contract.vocabulary import CONTROLLER_IDS, FAULT_CODES
 
 from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, LawOutput, SingularJacobian, Task
-from .gains import HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGains, JointPDGains, with_overrides
+from .gains import IMPEDANCE_CUTOFF_HZ, HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGains, JointPDGains, with_overrides
 from .hybrid import HybridImpedance, HybridPF, HybridPFAbrupt
 from .impedance import Impedance, ImpedanceInner
 from .joint_space import Implicit, JointPD
@@ -35,7 +35,7 @@ class Law:
 LAWS: dict[str, Law] = {law.cls.id: law for law in (
     Law(JointPD, JointPDGains(), ("kp", "kv")),
     Law(Implicit, ImplicitGains(), ("kpx_compliant", "kv")),
-    Law(Impedance, ImpedanceGains(), ("kd_compliant", "md")),
+    Law(Impedance, ImpedanceGains(force_cutoff_hz=IMPEDANCE_CUTOFF_HZ), ("kd_compliant", "md")),
     Law(ImpedanceInner, ImpedanceGains(), ("kd_compliant", "md")),
     Law(HybridPF, HybridPF.default_gains, ("kpf", "kvf")),
     Law(HybridPFAbrupt, HybridPFAbrupt.default_gains, ("kpf", "kvf")),

@@ -34,6 +34,21 @@ def loop_gains(hz: Triple) -> tuple[Triple, Triple]:
 
 _KP, _KD = loop_gains(POSITION_LOOP_HZ)
 
+# The force filter's cut-off per law, by the rule of docs/stability.md (``trials.stability.
+# cutoff_by_rule``): of a grid of cut-offs up to the JR3's 500 Hz, the one that keeps the linearised
+# loop stable at the most stiffnesses of the bracket (2e4, 1e5, 1e6, 1e7 N/m, rigid; every operating
+# point of the peg and the plate), then with the largest worst margin, then the lowest (a faster
+# filter passes more sensor noise). Worst margins per tick over the bracket: impedance 0.0084,
+# hybrid_pf 0.0094, hybrid_impedance 0.0071. impedance_inner has no cut-off stable on the rigid
+# surface (the rotation held by a flat contact closes F_e = Lambda a + F_filtered through the
+# filter); 500 Hz makes it stable from 2e4 to 1e7 N/m (worst margin 0.0071). The laws without
+# force feedback (joint_pd, implicit) do not read it.
+IMPEDANCE_CUTOFF_HZ = 160.0
+IMPEDANCE_INNER_CUTOFF_HZ = 500.0
+HYBRID_PF_CUTOFF_HZ = 50.0
+HYBRID_IMPEDANCE_CUTOFF_HZ = 500.0
+LEGACY_CUTOFF_HZ = 30.0  # the defaults before the rule, kept as the ``legacy`` gain set
+
 
 def critical(stiffness: Triple, mass: Triple) -> Triple:
     return tuple(2.0 * math.sqrt(k * m) for k, m in zip(stiffness, mass))  # type: ignore[return-value]
@@ -93,6 +108,7 @@ class ImpedanceGains(CommonGains):
     feeds F_e back with gain Lambda / Md, and at Md = 2 kg that loop diverged on the rigid bore.
     ``inner_kp``, ``inner_kd`` (1/s^2, 1/s per axis): the inner position loop of eq. 12."""
 
+    force_cutoff_hz: float = divisor(IMPEDANCE_INNER_CUTOFF_HZ)
     md: Triple = divisor((5.0, 5.0, 0.05))
     kd_stiff: Triple = (6000.0, 6000.0, 300.0)
     kd_compliant: Triple = (600.0, 600.0, 3.0)
@@ -116,6 +132,7 @@ class HybridGains(CommonGains):
     over ``switch_steps`` steps of ``switch_step_m`` from the task's switch start (section 3.2.3's
     5 steps; 0 steps: S jumps there in one tick)."""
 
+    force_cutoff_hz: float = divisor(HYBRID_PF_CUTOFF_HZ)
     kpp: Triple = _KP
     kdp: Triple = _KD
     kpf: float = 1500.0
@@ -132,8 +149,14 @@ class HybridImpedanceGains(HybridGains):
     stiffness (Kd = 0), so the force settles at F_d without using a force derivative; ``md_force``
     (kg, kg, kg m^2) and ``bd_force`` (N s/m, N s/m, N m s/rad) set how fast."""
 
+    force_cutoff_hz: float = divisor(HYBRID_IMPEDANCE_CUTOFF_HZ)
     md_force: Triple = divisor((5.0, 5.0, 0.05))
     bd_force: Triple = (2000.0, 2000.0, 20.0)
+
+
+#: The gain set ``legacy`` (a trial's ``gain_set``): the defaults before the stability rule.
+LEGACY_GAIN_SET = {law: {"force_cutoff_hz": LEGACY_CUTOFF_HZ} for law in (
+    "impedance", "impedance_inner", "hybrid_pf", "hybrid_pf_abrupt", "hybrid_impedance")}
 
 
 def with_overrides(gains, overrides: dict):

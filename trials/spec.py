@@ -7,7 +7,9 @@
     [gains.hybrid_pf]                  # gain overrides per controller id
     kpf = 900.0
     [gain_sets.tuned.hybrid_pf]        # a named alternative, chosen per trial by the gain_set
-    kpf = 450.0                        # field (default "default": the [gains] tables)
+    kpf = 450.0                        # field (default "default": the [gains] tables; "legacy",
+                                       # unless a spec defines it: the defaults before the
+                                       # stability rule, controllers.gains.LEGACY_GAIN_SET)
     [[grid]]                           # each grid is the product of its axes; the spec is the
     scene = ["peg"]                    # union of its grids, in the order written
     controller = ["impedance", "hybrid_pf"]
@@ -83,6 +85,10 @@ class Spec:
     def _gain_table(self, gain_set, controller: str) -> dict:
         if gain_set == "default":
             return self.gains.get(controller, {})
+        if gain_set == "legacy" and gain_set not in self.gain_sets:
+            from controllers.gains import LEGACY_GAIN_SET  # the defaults before docs/stability.md's rule
+
+            return LEGACY_GAIN_SET.get(controller, {})
         if gain_set not in self.gain_sets:
             raise SpecError(f"spec: gain_set {gain_set!r} is not defined; add [gain_sets.{gain_set}.<controller>]")
         return self.gain_sets[gain_set].get(controller, {})

@@ -107,3 +107,37 @@ def stability_map(trials: list[TrialParams]) -> list[dict]:
                          "condition": at.trial_id.split("-")[1], "stiffness_n_per_m": k, "operating_point": name,
                          "margin": s.margin, "mode_hz": s.mode_hz, "stable": s.stable})
     return rows
+
+
+#: The cut-offs the rule chooses from (Hz): up to the JR3's own 500 Hz, beyond which the law's
+#: filter no longer changes what the law sees.
+CUTOFF_GRID_HZ = (10.0, 20.0, 30.0, 50.0, 70.0, 100.0, 120.0, 140.0, 160.0, 180.0, 200.0, 250.0, 300.0, 400.0,
+                  500.0)
+TIE_MARGIN = 1e-4
+
+
+def bracket_margins(controller: str, gains: dict | None = None) -> dict[float, float]:
+    """Per stiffness of the bracket, the law's worst margin over both scenes' operating points at
+    their default conditions."""
+    out = {}
+    for k in BRACKET_N_PER_M:
+        for scene in ("peg", "plate"):
+            setup = build(TrialParams(controller=controller, scene=scene, env_stiffness_n_per_m=k, gains=gains or {}))
+            worst = least_stable(predictions(setup))[1].margin
+            out[k] = min(out.get(k, worst), worst)
+    return out
+
+
+def cutoff_by_rule(controller: str, gains: dict | None = None) -> tuple[float, dict[float, float]]:
+    """The force filter's cut-off from the stability condition alone (docs/stability.md): of
+    ``CUTOFF_GRID_HZ``, the one stable at the most stiffnesses of the bracket, then with the largest
+    worst margin over those, then (within ``TIE_MARGIN``) the lowest, which passes the least noise."""
+    def score(cutoff: float):
+        margins = bracket_margins(controller, {**(gains or {}), "force_cutoff_hz": cutoff})
+        stable = [m for m in margins.values() if m > 0]
+        return len(stable), min(stable, default=0.0), margins
+    scored = [(cutoff, *score(cutoff)) for cutoff in CUTOFF_GRID_HZ]
+    most = max(n for _, n, _, _ in scored)
+    best = max(m for _, n, m, _ in scored if n == most)
+    cutoff, _, _, margins = next(s for s in scored if s[1] == most and s[2] >= best - TIE_MARGIN)
+    return cutoff, margins
