@@ -15,6 +15,8 @@
 - ``metadata``: the ``trial`` metadata record, each value decoded from its JSON text.
 - ``outcome``: the ``outcome`` metadata record the runner writes as the trial ends (``status``
   ok | diverged, ``reason``, ``stop_t_s``, ``ticks``), or None for a log that was cut short.
+- ``stability``: the ``stability`` metadata record (the predicted margin, dominant mode and verdict
+  at the trial's operating points, docs/stability.md), or None in a log written before it existed.
 - ``complete``: True if the file was read through its index to the end, intact.
 - ``problems``: what was wrong, one sentence each (truncation, missing topics or fields,
   undecodable messages). Empty for a good log.
@@ -53,6 +55,7 @@ from contract.topics import SCENE, TOPIC_FIELDS
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 METADATA_RECORD = "trial"
+STABILITY_RECORD = "stability"  # written at the start: the linear analysis's prediction
 OUTCOME_RECORD = "outcome"  # written when the trial ends: status, reason, stop_t_s, ticks
 
 #: The per-tick topics and their fields (the contract; a list field expands to name0..).
@@ -78,6 +81,7 @@ class TrialLog:
     complete: bool
     problems: list[str] = field(default_factory=list)
     outcome: dict[str, Any] | None = None  # the ``outcome`` record; None in a log cut short
+    stability: dict[str, Any] | None = None  # the ``stability`` record; None in a log written before it
 
     @property
     def message_count(self) -> int:
@@ -412,4 +416,5 @@ def read_trial(path: str | Path, topics: Iterable[str] | None = None) -> TrialLo
     if metadata is None:
         problems.append(f"metadata record {METADATA_RECORD!r} missing")
     return TrialLog(path=path, topics=frames, metadata=metadata or {}, complete=complete, problems=problems,
-                    outcome=_metadata(collected.metadata, OUTCOME_RECORD, problems))
+                    outcome=_metadata(collected.metadata, OUTCOME_RECORD, problems),
+                    stability=_metadata(collected.metadata, STABILITY_RECORD, problems))

@@ -19,6 +19,8 @@ import orjson
 import polars as pl
 from scipy.signal import butter, sosfilt
 
+from contract import records
+
 from .registry import METRICS, NotApplicable, Null, Unavailable, metric
 from .trial import Trial
 
@@ -603,6 +605,50 @@ def target_mass_kg(tr: Trial) -> float:
     return _target_gain(tr, 1)
 
 
+def _prediction(tr: Trial, key: str):
+    """A value of the log's ``stability`` record (the linear analysis at the trial's least stable
+    operating point, docs/stability.md), checked against its schema."""
+    if tr.stability is None:
+        raise Unavailable("no stability record in the log")
+    try:
+        return records.check_stability_record(tr.stability)[key]
+    except records.RecordError as error:
+        raise Unavailable(str(error)) from None
+
+
+@metric("predicted_margin", "", pl.Float64)
+def predicted_margin(tr: Trial) -> float:
+    """The linear analysis's margin, 1 - max |z| per tick (> 0: stable), at the trial's least stable
+    operating point, from the log's ``stability`` record."""
+    return float(_prediction(tr, "margin"))
+
+
+@metric("predicted_mode_hz", "Hz", pl.Float64)
+def predicted_mode_hz(tr: Trial) -> float:
+    """The frequency of the linear analysis's dominant mode there, Hz."""
+    return float(_prediction(tr, "mode_hz"))
+
+
+OSCILLATION_BAND_HZ = (2.0, 200.0)  # above the path's own motion, below the surfaces' 400 Hz
+
+
+@metric("oscillation_hz", "Hz", pl.Float64)
+def oscillation_hz(tr: Trial) -> float:
+    """The contact force's dominant oscillation once settled: the peak of the Hann-windowed
+    spectrum of sqrt(fy^2 + fz^2) of ``/contact`` (its mean removed) from contact_onset_s + 0.5 s to
+    the end of the log, within ``OSCILLATION_BAND_HZ``, Hz. Null if the tool never touched."""
+    contact, settled = _settled(tr)
+    force = _contact_magnitude(tr, contact)[settled]
+    t = contact["t"].to_numpy()[settled]
+    if len(force) < 64:
+        raise Unavailable("fewer than 64 settled contact samples")
+    dt = float(np.median(np.diff(t)))
+    spectrum = np.abs(np.fft.rfft((force - force.mean()) * np.hanning(len(force))))
+    hz = np.fft.rfftfreq(len(force), dt)
+    band = (hz >= OSCILLATION_BAND_HZ[0]) & (hz <= OSCILLATION_BAND_HZ[1])
+    return float(hz[band][np.argmax(spectrum[band])])
+
+
 DESIGN_COLUMNS = (
     "trial_id", "controller", "scene", "clearance_mm", "tilt_deg", "seed", "status", "success",
     "contact_onset_s", "insertion_time_s", "peak_contact_force_n", "reference_shift_z_m",
@@ -615,8 +661,10 @@ MECHANISM_COLUMNS = (
     "force_ripple_n", "realised_stiffness_n_per_m", "realised_damping_ns_per_m", "realised_mass_kg",
     "target_stiffness_n_per_m", "target_damping_ns_per_m", "target_mass_kg",
 )
-if tuple(METRICS) != DESIGN_COLUMNS + MECHANISM_COLUMNS:
-    raise RuntimeError("METRICS must register DESIGN.md's columns, then the mechanisms', in order")
+#: The linear stability analysis's prediction beside what the log measured.
+STABILITY_COLUMNS = ("predicted_margin", "predicted_mode_hz", "oscillation_hz")
+if tuple(METRICS) != DESIGN_COLUMNS + MECHANISM_COLUMNS + STABILITY_COLUMNS:
+    raise RuntimeError("METRICS must register DESIGN.md's columns, the mechanisms', then the stability's, in order")
 
 #: Columns beyond DESIGN's: parameters the claims need, and the row's bookkeeping.
 EXTRA_COLUMNS: dict[str, Any] = {

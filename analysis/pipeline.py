@@ -51,14 +51,14 @@ def analyse_trial(trial_id: str, log_path: str | None, index_row: dict | None) -
     problems: list[str] = []
     topics: dict[str, pl.DataFrame] = {}
     metadata: dict[str, Any] = {}
-    outcome = None
+    outcome = stability = None
     if path is None:
         state = "missing"
         problems.append("no log file")
     else:
         try:
             log = read_trial(path, TOPICS)
-            topics, metadata, outcome = log.topics, log.metadata, log.outcome
+            topics, metadata, outcome, stability = log.topics, log.metadata, log.outcome, log.stability
             state = _log_state(path, log.complete)
             problems += log.problems
         except LogError as error:
@@ -66,7 +66,7 @@ def analyse_trial(trial_id: str, log_path: str | None, index_row: dict | None) -
             problems.append(f"log unreadable: {error.reason}")
         if state == "partial":
             problems.insert(0, "log is a .partial file (trial running or killed)")
-    tr = Trial(trial_id, topics, metadata, index_row, state, problems, outcome)
+    tr = Trial(trial_id, topics, metadata, index_row, state, problems, outcome, stability)
     row = evaluate(tr)
     row["log_file"] = "" if path is None else path.name
     return row

@@ -268,6 +268,38 @@ def trials_table(metrics: pl.DataFrame) -> Block:
     return table(headers, rows)
 
 
+FREQUENCY_TOLERANCE = 0.10  # a predicted mode is seen in the log when its frequency is within 10 %
+
+
+def stability_blocks(metrics: pl.DataFrame) -> list[Block]:
+    """Stability: predicted vs measured. Each trial's predicted margin and dominant mode (the log's
+    ``stability`` record) beside the contact force's measured oscillation, its ripple and how much
+    of the settled time it stayed in contact; a predicted instability is seen when the measured
+    oscillation is within ``FREQUENCY_TOLERANCE`` of the predicted mode."""
+    rows_in = metrics.filter(pl.col("predicted_margin").is_not_null()).sort("scene", "controller", "trial_id")
+    if rows_in.height == 0:
+        return [p("No log of this run carries a stability record.")]
+    headers = ("trial", "margin", "predicted mode (Hz)", "predicted", "measured oscillation (Hz)",
+               "force ripple (N)", "in contact", "mode seen")
+    rows, seen, unstable = [], 0, 0
+    for r in rows_in.iter_rows(named=True):
+        stable = r["predicted_margin"] > 0
+        measured, predicted = r["oscillation_hz"], r["predicted_mode_hz"]
+        hit = None if stable or measured is None else abs(measured - predicted) <= FREQUENCY_TOLERANCE * predicted
+        unstable += not stable
+        seen += bool(hit)
+        rows.append([Cell(r["trial_id"]), Cell(f"{r['predicted_margin']:+.4f}", "num"), num_cell("hz", predicted),
+                     Cell("stable" if stable else "unstable"), num_cell("hz", measured),
+                     num_cell("force_ripple_n", r["force_ripple_n"]), num_cell("in_contact_fraction",
+                                                                                r["in_contact_fraction"]),
+                     Cell("—" if hit is None else ("yes" if hit else "no"))])
+    return [p(f"The linear analysis of each law at the trial's least stable operating point "
+              f"(docs/stability.md): margin 1 - max |z| per tick, > 0 stable. Of {unstable} trials predicted "
+              f"unstable, {seen} oscillate within {FREQUENCY_TOLERANCE:.0%} of the predicted mode (the "
+              f"contact force's spectral peak once settled; joint friction, which the linear model leaves "
+              f"out, shifts it)."), details(f"{rows_in.height} trials", [table(headers, rows)])]
+
+
 # --- the report ------------------------------------------------------------------------------------
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -406,6 +438,7 @@ def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.Data
     blocks += [h(2, "Claims of the paper"), *claims_blocks(claims, metrics)]
     if studies.is_study(metrics.filter(pl.col("success").is_not_null())):
         blocks += [h(2, "Study: beyond the paper's conditions"), *study_blocks(out, metrics)]
+    blocks += [h(2, "Stability: predicted vs measured"), *stability_blocks(metrics)]
     blocks += [h(2, "Figures"), *_figure_blocks(rundir, out, metrics)]
     blocks.append(h(2, "Metrics: peg-in-hole (controllers x clearance)"))
     blocks += metric_tables(metrics, "peg")

@@ -36,6 +36,7 @@ class Trial:
     log: str
     problems: list[str] = field(default_factory=list)
     outcome: dict[str, Any] | None = None  # the log's own record of how the trial ended
+    stability: dict[str, Any] | None = None  # the log's ``stability`` record: the predicted margin and mode
     _memo: dict[str, Any] = field(default_factory=dict, repr=False)
 
     # metadata and parameters

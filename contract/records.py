@@ -1,4 +1,4 @@
-"""The log's metadata records, ``trial`` and ``outcome``, and their versioned JSON Schemas.
+"""The log's metadata records, ``trial``, ``stability`` and ``outcome``, and their versioned JSON Schemas.
 
 The runner checks the whole ``trial`` record against ``TRIAL_SCHEMA`` before it writes a log, so a
 renamed field anywhere upstream stops the trial instead of changing what the logs say. Readers go
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-TRIAL_RECORD, OUTCOME_RECORD = "trial", "outcome"
+TRIAL_RECORD, OUTCOME_RECORD, STABILITY_RECORD = "trial", "outcome", "stability"
 SCHEMA_VERSION = 2
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 
@@ -101,6 +101,14 @@ OUTCOME_SCHEMA = {"$schema": DRAFT, "title": "forcelab.OutcomeRecord", **_object
     "status": {"enum": ["ok", "diverged"]}, "reason": {"type": "string"}, "stop_t_s": _number(nullable=True),
     "ticks": {"type": "integer"}, "sim_s": _number()})}
 
+_PREDICTION = {"margin": _number(), "mode_hz": _number(), "stable": {"type": "boolean"}}
+#: The linear stability analysis at the trial's operating points (docs/stability.md), written at the
+#: start: per operating point its margin (1 - max |z|, > 0 stable), dominant mode and verdict, and
+#: the least stable one's as the trial's prediction.
+STABILITY_SCHEMA = {"$schema": DRAFT, "title": "forcelab.StabilityRecord", **_object({
+    "operating_point": {"type": "string"}, **_PREDICTION,
+    "points": {"type": "object", "additionalProperties": _object(_PREDICTION)}})}
+
 _validators: dict[int, Any] = {}
 
 
@@ -138,6 +146,12 @@ def check_trial_record(record: dict) -> dict:
 def check_outcome_record(record: dict) -> dict:
     record = plain(record)
     _check(record, OUTCOME_SCHEMA, "outcome record", whole=True)
+    return record
+
+
+def check_stability_record(record: dict) -> dict:
+    record = plain(record)
+    _check(record, STABILITY_SCHEMA, "stability record", whole=True)
     return record
 
 

@@ -117,6 +117,10 @@ def _parser() -> argparse.ArgumentParser:
                       help="derive the recording again from the log, replacing the one beside it")
     _viewer_flags(view, "open the recording in a Rerun viewer (the one listening on --viewer-port, or a new one)")
 
+    stability = sub.add_parser("stability", help="each law's predicted stability margin and dominant mode across the "
+                                                 "stiffness bracket, for a spec's trials (docs/stability.md)")
+    stability.add_argument("spec", nargs="?", default=None, help="a TOML spec or a preset name (default: paper)")
+
     report = sub.add_parser("report", help="metrics and the report of a run directory")
     report.add_argument("rundir", type=Path, help="a run directory written by forcelab run")
 
@@ -300,6 +304,20 @@ def _view(args) -> int:
     return EXIT_OK
 
 
+def _stability(args) -> int:
+    from trials.spec import load
+    from trials.stability import stability_map
+
+    rows = stability_map(load(args.spec).trials())
+    print(f"{'scene':6} {'condition':10} {'controller':17} {'gain set':9} {'k (N/m)':>8} {'margin':>8} "
+          f"{'mode (Hz)':>9}  verdict   least stable at")
+    for r in rows:
+        k = "rigid" if r["stiffness_n_per_m"] == 0 else f"{r['stiffness_n_per_m']:.0e}"
+        print(f"{r['scene']:6} {r['condition']:10} {r['controller']:17} {r['gain_set']:9} {k:>8} {r['margin']:+8.4f} "
+              f"{r['mode_hz']:9.1f}  {'stable' if r['stable'] else 'UNSTABLE':8}  {r['operating_point']}")
+    return EXIT_OK
+
+
 def _report(args) -> int:
     from analysis.report import main as report_main
 
@@ -312,7 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:  # --help (0) or a malformed command line (2, already said)
         return int(done.code or 0)
     try:
-        return {"run": _run, "trial": _trial, "view": _view, "report": _report, "tune": _tune}[args.command](args)
+        return {"run": _run, "trial": _trial, "view": _view, "report": _report, "tune": _tune,
+                "stability": _stability}[args.command](args)
     except BadInput as error:
         print(f"forcelab {args.command}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

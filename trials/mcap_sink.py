@@ -241,7 +241,8 @@ class McapSink:
 
     def __init__(self, path: Path, metadata: Mapping[str, Any],
                  environment: Mapping[str, Sequence[Sequence[float]]], *,
-                 scene_every: int = ARM_EVERY_TICKS, fast: bool = True) -> None:
+                 scene_every: int = ARM_EVERY_TICKS, fast: bool = True,
+                 records: Mapping[str, Mapping[str, Any]] | None = None) -> None:
         if scene_every < 1:
             raise ValueError(f"scene_every must be >= 1, got {scene_every!r}")
         self.path = Path(path)
@@ -263,6 +264,8 @@ class McapSink:
             self.channels[tp.SCENE] = self._writer.register_channel(
                 tp.SCENE, "json", schema_ids[tp.SCENE_UPDATE_SCHEMA["title"]])
             self._writer.add_metadata("trial", encoded_metadata)
+            for name, record in (records or {}).items():  # further metadata records known at the start
+                self._writer.add_metadata(name, encode_metadata(record))
             self._writer.add_messages([self.channels[tp.SCENE]], [0],
                                       [environment_scene(environment)])
             with _chunk_compression():

@@ -87,11 +87,12 @@ class TrialRecorder:
         an ``rrd_path``.
     chunk_ticks: ticks per MCAP chunk and per Rerun send (also what a crash can lose).
     scene_every: the Foxglove arm is logged every scene_every-th tick (10 -> 100 Hz at 1 kHz).
+    records: further MCAP metadata records written with ``trial`` (name -> record), e.g. ``stability``.
     """
 
     def __init__(self, mcap_path: Path, rrd_path: Path | None, metadata: Mapping[str, Any],
                  geometry: Mapping[str, Any], *, spawn: str | None = None, chunk_ticks: int = CHUNK_TICKS,
-                 scene_every: int = ARM_EVERY_TICKS) -> None:
+                 scene_every: int = ARM_EVERY_TICKS, records: Mapping[str, Mapping[str, Any]] | None = None) -> None:
         trial_id = metadata.get("trial_id")
         if not isinstance(trial_id, str) or not trial_id:
             raise ValueError(f"metadata['trial_id'] must be a non-empty string, got {trial_id!r}")
@@ -109,7 +110,7 @@ class TrialRecorder:
         self._last_t = 0.0
         self._state = "open"
         self._mcap: McapSink | None = McapSink(partial_path(self.mcap_path), metadata,
-                                               environment, scene_every=scene_every)
+                                               environment, scene_every=scene_every, records=records)
         self._rerun: RerunSink | None = None
         if self.rrd_path is not None or spawn is not None:
             try:

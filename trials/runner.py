@@ -24,7 +24,7 @@ import time
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 
-from contract.records import SCHEMA_VERSION, check_outcome_record, check_trial_record
+from contract.records import SCHEMA_VERSION, STABILITY_RECORD, check_outcome_record, check_stability_record, check_trial_record
 from contract.vocabulary import ARM_EVERY_TICKS
 from sim2d import Plant
 
@@ -33,6 +33,7 @@ from .params import TrialParams
 from .recorder import Tick, TrialRecorder
 from .rundir import trial_paths
 from .scenes import SCENE_KINDS
+from .stability import stability_record
 from .tasks import TrialSetup, build, make_controller
 
 RUNAWAY_RAD_S = 50.0  # far beyond any commanded motion: a blown-up simulation or controller
@@ -103,7 +104,8 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         if not recording:  # a recording of an earlier run of this trial must not outlive that run's log
             rrd_path.unlink(missing_ok=True)
         recorder = TrialRecorder(mcap_path, rrd_path if recording else None, trial_metadata(setup, controller.gains),
-                                 {"environment": setup.scene.polygons()}, spawn=spawn)
+                                 {"environment": setup.scene.polygons()}, spawn=spawn,
+                                 records={STABILITY_RECORD: check_stability_record(stability_record(setup))})
     count = 0
     reach_limit = sum(link.length_m for link in setup.arm.links) + setup.arm.tool.length_m + 0.1
     base_y, base_z = setup.arm.base_yz_m
