@@ -41,8 +41,10 @@ _KP, _KD = loop_gains(POSITION_LOOP_HZ)
 # filter passes more sensor noise). Worst margins per tick over the bracket: impedance 0.0084,
 # hybrid_pf 0.0094, hybrid_impedance 0.0071. impedance_inner has no cut-off stable on the rigid
 # surface (the rotation held by a flat contact closes F_e = Lambda a + F_filtered through the
-# filter); 500 Hz makes it stable from 2e4 to 1e7 N/m (worst margin 0.0071). The laws without
-# force feedback (joint_pd, implicit) do not read it.
+# filter); 500 Hz makes it stable from 2e4 to 1e7 N/m (worst margin 0.0071). hybrid_impedance's
+# 500 Hz is the rule's for its force directions as eqs. 11-12 with impedance_inner's parameters; its
+# gains class takes it with that law (until then it inherits hybrid_pf's). The laws without force
+# feedback (joint_pd, implicit) do not read it.
 IMPEDANCE_CUTOFF_HZ = 160.0
 IMPEDANCE_INNER_CUTOFF_HZ = 500.0
 HYBRID_PF_CUTOFF_HZ = 50.0
@@ -149,7 +151,6 @@ class HybridImpedanceGains(HybridGains):
     stiffness (Kd = 0), so the force settles at F_d without using a force derivative; ``md_force``
     (kg, kg, kg m^2) and ``bd_force`` (N s/m, N s/m, N m s/rad) set how fast."""
 
-    force_cutoff_hz: float = divisor(HYBRID_IMPEDANCE_CUTOFF_HZ)
     md_force: Triple = divisor((5.0, 5.0, 0.05))
     bd_force: Triple = (2000.0, 2000.0, 20.0)
 

@@ -38,8 +38,11 @@ def test_the_legacy_filter_makes_impedance_inner_unstable_on_the_peg_at_its_meas
 
 
 def test_the_default_filters_are_stable_over_the_bracket_where_the_rule_says():
-    for controller in ("impedance", "hybrid_pf", "hybrid_impedance"):
-        margins = bracket_margins(controller)
+    from controllers.gains import HYBRID_IMPEDANCE_CUTOFF_HZ
+
+    for controller, gains in (("impedance", {}), ("hybrid_pf", {}),
+                              ("hybrid_impedance", {"force_cutoff_hz": HYBRID_IMPEDANCE_CUTOFF_HZ})):
+        margins = bracket_margins(controller, gains)
         assert all(m > 0.005 for m in margins.values()), (controller, margins)
     inner = bracket_margins("impedance_inner")
     assert all(inner[k] > 0.005 for k in BRACKET_N_PER_M if k) and inner[0.0] < 0
@@ -49,8 +52,11 @@ def test_the_default_filters_are_stable_over_the_bracket_where_the_rule_says():
 @pytest.mark.parametrize("controller", ["impedance", "impedance_inner", "hybrid_pf", "hybrid_impedance"])
 def test_each_default_cutoff_is_the_rules(controller):
     import controllers as C
+    from controllers.gains import HYBRID_IMPEDANCE_CUTOFF_HZ
 
-    assert cutoff_by_rule(controller)[0] == C.default_gains(controller).force_cutoff_hz
+    expected = HYBRID_IMPEDANCE_CUTOFF_HZ if controller == "hybrid_impedance" else \
+        C.default_gains(controller).force_cutoff_hz
+    assert cutoff_by_rule(controller)[0] == expected
 
 
 def oscillation(tmp_path, **fields) -> tuple[dict, float, float]:
