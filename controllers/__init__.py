@@ -15,7 +15,10 @@ from typing import Any
 from contract.vocabulary import CONTROLLER_IDS, FAULT_CODES
 
 from .base import PEG_TASK, PLATE_TASK, Controller, ControllerState, LawOutput, SingularJacobian, Task
-from .gains import HybridGains, HybridImpedanceGains, ImpedanceGains, ImplicitGains, JointPDGains, with_overrides
+from .gains import (
+    HybridImpedanceGains, HybridPFAbruptGains, HybridPFGains, ImpedanceGains, ImpedanceInnerGains, ImplicitGains,
+    JointPDGains, with_overrides,
+)
 from .hybrid import HybridImpedance, HybridPF, HybridPFAbrupt
 from .impedance import Impedance, ImpedanceInner
 from .joint_space import Implicit, JointPD
@@ -36,10 +39,10 @@ LAWS: dict[str, Law] = {law.cls.id: law for law in (
     Law(JointPD, JointPDGains(), ("kp", "kv")),
     Law(Implicit, ImplicitGains(), ("kpx_compliant", "kv")),
     Law(Impedance, ImpedanceGains(), ("kd_compliant", "md")),
-    Law(ImpedanceInner, ImpedanceGains(), ("kd_compliant", "md")),
+    Law(ImpedanceInner, ImpedanceInnerGains(), ("kd_compliant", "md")),
     Law(HybridPF, HybridPF.default_gains, ("kpf", "kvf")),
     Law(HybridPFAbrupt, HybridPFAbrupt.default_gains, ("kpf", "kvf")),
-    Law(HybridImpedance, HybridImpedance.default_gains, ("bd_force", "md_force")),
+    Law(HybridImpedance, HybridImpedance.default_gains, ("kd_compliant", "md")),
 )}
 CONTROLLERS = tuple(LAWS)
 if CONTROLLERS != CONTROLLER_IDS:
@@ -67,7 +70,8 @@ def make_controller(controller_id: str, model: ArmModel, task: Task, dt: float, 
 __all__ = [
     "CONTROLLERS", "FAULT_CODES", "LAWS", "PEG_TASK", "PLATE_TASK", "ArmModel", "Command", "Controller",
     "ControllerState", "Law", "LawOutput", "law",
-    "HybridGains", "HybridImpedanceGains", "ImpedanceGains", "ImplicitGains", "JointPDGains",
+    "HybridImpedanceGains", "HybridPFAbruptGains", "HybridPFGains", "ImpedanceGains", "ImpedanceInnerGains",
+    "ImplicitGains", "JointPDGains",
     "Reference", "Sensed", "SingularJacobian", "Task", "contact_wrench_from_sensor", "default_gains", "make_controller",
     "with_model_error", "with_overrides",
 ]

@@ -12,7 +12,7 @@ stored on the controller between ticks, so a trial can be replayed, checkpointed
 machine from its state alone.
 
 The pipeline: reject non-finite inputs and clip wrench readings to the sensor's range (flagged),
-convert the reading to F_e, low-pass it, evaluate the law, saturate the torques at the actuators'
+convert the reading to F_e, low-pass it (for the laws that read it), evaluate the law, saturate the torques at the actuators'
 limits (flagged). A law implements ``law(memory, ...) -> LawOutput`` and, if it keeps state,
 ``initial_memory()``; it is registered once in ``controllers/__init__.py``.
 """
@@ -41,12 +41,17 @@ class Task:
     ``switch_start_m``: where along it the hybrid laws begin switching S (the contact surface less
     a margin, which a real cell knows from its fixture; None: no switch, which the hybrid laws
     refuse).
+    ``tool_outline``: the tool's end as discs (along the tool axis from the TCP, across it towards
+    +theta, radius; m): the vertices of its convex outline with radius 0, its rounded corners with
+    theirs. The hybrid laws' switch follows the point of it furthest along the approach axis (a
+    tilted plate's leading corner). Default: the TCP alone.
     ``sensor_range``: the wrist sensor's range per axis (N, N, N m), or None.
     """
 
     force_axes: tuple[bool, bool, bool]
     approach_axis: int = 0
     switch_start_m: float | None = None
+    tool_outline: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),)
     sensor_range: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
@@ -54,6 +59,10 @@ class Task:
             raise ValueError(f"task.force_axes must mark 1 or 2 of (y, z, theta), got {self.force_axes!r}")
         if self.approach_axis not in (0, 1, 2):
             raise ValueError(f"task.approach_axis must be 0, 1 or 2, got {self.approach_axis!r}")
+        outline = tuple(tuple(float(v) for v in disc) for disc in self.tool_outline)
+        if not outline or any(len(disc) != 3 or not all(map(math.isfinite, disc)) or disc[2] < 0 for disc in outline):
+            raise ValueError(f"task.tool_outline must be discs (along, across, radius >= 0) in m, got {self.tool_outline!r}")
+        object.__setattr__(self, "tool_outline", outline)
 
     @property
     def contact_selection(self) -> np.ndarray:
@@ -156,7 +165,9 @@ class Controller:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"controller dt must be > 0, got {dt!r}")
         self.model, self.gains, self.task, self.dt = model, gains, task, dt
-        self.force_filter = ForceFilter(gains.force_cutoff_hz, dt)
+        # a law that reads no force has no filter gain: its F_e is the reading's, unfiltered
+        cutoff_hz = getattr(gains, "force_cutoff_hz", None)
+        self.force_filter = None if cutoff_hz is None else ForceFilter(cutoff_hz, dt)
         self._tau_max = list(model.tau_max_nm)
         self._range = None if task.sensor_range is None else list(task.sensor_range)
 
@@ -191,7 +202,10 @@ class Controller:
                 clipped_reading = True
                 wrench = [min(max(w, -r), r) for w, r in zip(wrench, limit)]
             raw = contact_wrench_from_sensor(self.model, d.x, wrench, self._tcp_accel(state, x_rate))
-        f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
+        if self.force_filter is None:
+            f_e, f_rate = raw, [0.0, 0.0, 0.0]
+        else:
+            f_e, f_rate = self.force_filter.update(state.f_filtered, raw)
         r = Ref(ref.x.tolist(), ref.xd.tolist(), ref.xdd.tolist(), ref.f.tolist(), ref.fd.tolist(), ref.fdd.tolist())
         try:
             tau, x_r, selection, memory = self.law(state.memory, sensed.t, d, q, qd, x_rate, r, f_e, f_rate)

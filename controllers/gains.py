@@ -62,15 +62,25 @@ def check_gains(gains) -> None:
 
 
 @dataclass(frozen=True)
-class CommonGains:
-    force_cutoff_hz: float = divisor(30.0)  # low-pass on F_e; its rate is differenced from the filtered signal
+class Gains:
+    """Base of every law's gains: the checks above, run when built. Each law's class holds exactly
+    the gains its law reads (``tests/test_controllers.py`` perturbs each one and watches the
+    torque), so a gain in a spec the law would ignore is refused like a misspelt one."""
 
     def __post_init__(self) -> None:
         check_gains(self)
 
 
 @dataclass(frozen=True)
-class JointPDGains(CommonGains):
+class ForceFilterGains(Gains):
+    """For the laws that feed F_e back: the first-order low-pass on F_e (its rate is differenced
+    from the filtered signal). The sensorless laws read no force and have none."""
+
+    force_cutoff_hz: float = divisor(30.0)
+
+
+@dataclass(frozen=True)
+class JointPDGains(Gains):
     """eq. 6: Kp (N m/rad), Kv (N m s/rad), critically damped on diag M at the peg pose."""
 
     kp: Triple = (6000.0, 3000.0, 400.0)
@@ -78,7 +88,7 @@ class JointPDGains(CommonGains):
 
 
 @dataclass(frozen=True)
-class ImplicitGains(CommonGains):
+class ImplicitGains(Gains):
     """eq. 7: task stiffness Kpx (N/m, N/m, N m/rad) stiff / reduced, joint damping Kv."""
 
     kpx_stiff: Triple = (6000.0, 6000.0, 300.0)
@@ -87,53 +97,84 @@ class ImplicitGains(CommonGains):
 
 
 @dataclass(frozen=True)
-class ImpedanceGains(CommonGains):
-    """eqs. 8, 10, 11: target inertia Md (kg, kg, kg m^2), stiffness Kd stiff / reduced; Bd critical.
-    Md is of the order of the arm's own task inertia (4-10 kg, 0.13 kg m^2 at the peg pose): eq. 10
-    feeds F_e back with gain Lambda / Md, and at Md = 2 kg that loop diverged on the rigid bore.
-    ``inner_kp``, ``inner_kd`` (1/s^2, 1/s per axis): the inner position loop of eq. 12."""
+class TargetImpedanceGains(ForceFilterGains):
+    """The target impedance of eqs. 8 and 11 along the task's force axes: inertia Md (kg, kg,
+    kg m^2) and the reduced stiffness Kd; Bd is critical, 2 sqrt(Kd Md). Md is of the order of the
+    arm's own task inertia (4-10 kg, 0.13 kg m^2 at the peg pose): eq. 10 feeds F_e back with gain
+    Lambda / Md, and at Md = 2 kg that loop diverged on the rigid bore."""
 
     md: Triple = divisor((5.0, 5.0, 0.05))
-    kd_stiff: Triple = (6000.0, 6000.0, 300.0)
     kd_compliant: Triple = (600.0, 600.0, 3.0)
+
+
+@dataclass(frozen=True)
+class ImpedanceGains(TargetImpedanceGains):
+    """eqs. 8, 10: the target impedance, stiff (``kd_stiff``) along the position axes."""
+
+    kd_stiff: Triple = (6000.0, 6000.0, 300.0)
+
+
+@dataclass(frozen=True)
+class InnerLoopGains(Gains):
+    """The inner position loop of eq. 12: Kp, Kd (1/s^2, 1/s per axis)."""
+
     inner_kp: Triple = _KP
     inner_kd: Triple = _KD
 
 
 @dataclass(frozen=True)
-class HybridGains(CommonGains):
-    """eqs. 13-15. Position subspace (eq. 14): Kpp, Kdp (1/s^2, 1/s per axis). Force subspace (eq. 15):
-    Kpf, Kdf (1/s^2, 1/s) on the force error, scaled into an acceleration by the assumed contact
-    compliance ``force_compliance`` (m/N, rad/(N m)): a_N = C (F_d'' + Kpf (F_d - F) + Kdf (F_d' - F'))
-    - Kvf X'. The last term (``kvf``, 1/s per axis) is active damping in the force subspace, which
-    eq. 15 leaves to the contact (it vanishes at rest, so the equilibrium F = F_d is unchanged). An
-    axis regulated to F_d = 0 out of contact (the peg's Z) has nothing else holding it: with joint
-    friction, stiction breaks the computed-torque decoupling and the position loops drive the free
-    axis, which needs strong damping (120 /s; 10 /s lets it run to torque saturation). A push axis
-    (the plate's Y) is held by the surface F_d drives it onto; light damping (10 /s) there keeps the
-    approach the law's own, so the abrupt switch's effect stays visible.
-    The switch (see ``hybrid.py``): S moves linearly with the TCP's travel along the approach axis
-    over ``switch_steps`` steps of ``switch_step_m`` from the task's switch start (section 3.2.3's
-    5 steps; 0 steps: S jumps there in one tick)."""
+class ImpedanceInnerGains(InnerLoopGains, ImpedanceGains):
+    """eqs. 11-12: the target impedance of eq. 10 through a new reference, and the inner loop."""
+
+
+@dataclass(frozen=True)
+class PositionSubspaceGains(Gains):
+    """eq. 14, the hybrid laws' position subspace: Kpp, Kdp (1/s^2, 1/s per axis)."""
 
     kpp: Triple = _KP
     kdp: Triple = _KD
-    kpf: float = 1500.0
-    kdf: float = 4.0
-    kvf: Triple = (10.0, 120.0, 120.0)
-    force_compliance: Triple = (1e-4, 1e-4, 0.01)
+
+
+@dataclass(frozen=True)
+class SwitchGains(Gains):
+    """The selection switch (see ``hybrid.py``): S moves linearly with the tool's leading point's
+    advance along the approach axis over ``switch_steps`` steps of ``switch_step_m`` from the task's
+    switch start (section 3.2.3's 5 steps; 0 steps: S jumps there in one tick)."""
+
     switch_steps: int = 5
     switch_step_m: float = divisor(1e-3)
 
 
 @dataclass(frozen=True)
-class HybridImpedanceGains(HybridGains):
-    """sec. 2.4: force directions by impedance with an inner loop, driven by F_e - F_d with no
-    stiffness (Kd = 0), so the force settles at F_d without using a force derivative; ``md_force``
-    (kg, kg, kg m^2) and ``bd_force`` (N s/m, N s/m, N m s/rad) set how fast."""
+class HybridPFAbruptGains(PositionSubspaceGains, ForceFilterGains):
+    """eqs. 13-15 with S switched in one tick: no transition section, so no switch gains. Force
+    subspace (eq. 15): Kpf, Kdf (1/s^2, 1/s) on the force error, scaled into an acceleration by the
+    assumed contact compliance ``force_compliance`` (m/N, rad/(N m)): a_N = C (F_d'' + Kpf (F_d - F)
+    + Kdf (F_d' - F')) - Kvf X'. The last term (``kvf``, 1/s per axis) is active damping in the
+    force subspace, which eq. 15 leaves to the contact (it vanishes at rest, so the equilibrium
+    F = F_d is unchanged). An axis regulated to F_d = 0 out of contact (the peg's Z) has nothing
+    else holding it: with joint friction, stiction breaks the computed-torque decoupling and the
+    position loops drive the free axis, which needs strong damping (120 /s; 10 /s lets it run to
+    torque saturation). A push axis (the plate's Y) is held by the surface F_d drives it onto;
+    light damping (10 /s) there keeps the approach the law's own, so the abrupt switch's effect
+    stays visible."""
 
-    md_force: Triple = divisor((5.0, 5.0, 0.05))
-    bd_force: Triple = (2000.0, 2000.0, 20.0)
+    kpf: float = 1500.0
+    kdf: float = 4.0
+    kvf: Triple = (10.0, 120.0, 120.0)
+    force_compliance: Triple = (1e-4, 1e-4, 0.01)
+
+
+@dataclass(frozen=True)
+class HybridPFGains(SwitchGains, HybridPFAbruptGains):
+    """eqs. 13-15 with the interpolated switch of section 3.2.3."""
+
+
+@dataclass(frozen=True)
+class HybridImpedanceGains(SwitchGains, PositionSubspaceGains, InnerLoopGains, TargetImpedanceGains):
+    """Section 2.4's hybrid impedance: eq. 14 in the position subspace; in the force subspace the
+    impedance with inner loop of eqs. 11-12, with impedance_inner's own gains (the same fields, so
+    the same defaults); the interpolated switch."""
 
 
 def with_overrides(gains, overrides: dict):

@@ -2,17 +2,20 @@
 force-controlled subspace, switched from all-position to the task's split as contact is made.
 
 The switch (section 3.2.3) divides "the selection matrix transition section into 5 steps
-corresponding to the position of the end-effector": S depends on the TCP's position along the
-approach axis alone, never on time or force, and is the same rule for every scene. It begins where
-the TCP passes the task's ``switch_start_m`` (the contact surface less a margin) and moves S on each
-force axis linearly from 1 to 0 with the TCP's advance over ``switch_steps`` x ``switch_step_m``
-(5 x 1 mm): continuous within each step, not jumps of 1/5. S only ever moves towards force
-control: a TCP that retreats keeps the furthest advance it reached; one that is blocked keeps S
-where it is. ``hybrid_pf_abrupt`` is the same law with ``switch_steps = 0``: a transition section
-of no length, so S jumps from 1 to its final value in one tick at the same start point (the paper's
-unstable case). Switching during the approach is the point (section 2.4): handed abruptly to the
-force law, which with F = 0 < F_d accelerates the tool, the end-effector hits the environment hard;
-interpolated, the position loop's share keeps the approach slow.
+corresponding to the position of the end-effector": S depends on the pose alone, never on time or
+force, and is the same rule for every scene. The position it follows is the tool's leading point:
+the point of the task's ``tool_outline`` furthest along the approach axis at the current pose (the
+peg's tip, a tilted plate's leading corner), so that the transition ends where that point meets
+the contact surface, whatever the tilt. It begins where the leading point passes the task's
+``switch_start_m`` (the contact surface less a margin) and moves S on each force axis linearly from
+1 to 0 with the point's advance over ``switch_steps`` x ``switch_step_m`` (5 x 1 mm): continuous
+within each step, not jumps of 1/5. S only ever moves towards force control: a tool that retreats
+keeps the furthest advance it reached; one that is blocked keeps S where it is.
+``hybrid_pf_abrupt`` is the same law with no transition section: S jumps from 1 to its final value
+in one tick at the same start point (the paper's unstable case). Switching during the approach is
+the point (section 2.4): handed abruptly to the force law, which with F = 0 < F_d accelerates the
+tool, the end-effector hits the environment hard; interpolated, the position loop's share keeps the
+approach slow.
 """
 
 from __future__ import annotations
@@ -20,31 +23,46 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import NamedTuple
 
+import math
+from typing import NamedTuple
+
 from .base import Controller, LawOutput, Ref, computed_torque
-from .gains import HybridGains, HybridImpedanceGains
+from .gains import HybridImpedanceGains, HybridPFAbruptGains, HybridPFGains
+from .impedance import NewReference, impedance_matrices, inner_loop_acceleration, new_reference
 from .model import Dynamics
 
 
 class Switch(NamedTuple):
     """The selection switch's progress: ``fraction`` of the way from all position (0) to the task's
-    split (1); the furthest advance of the TCP along the transition section so far."""
+    split (1); the furthest advance of the leading point along the transition section so far."""
 
     fraction: float = 0.0
 
 
 class SwitchAndReference(NamedTuple):
-    """Hybrid impedance's memory: the switch, and the force subspace's X_r and its rate (None until
-    the switch begins)."""
+    """Hybrid impedance's memory: the switch, and eq. 11's X_r with its rate (None before the first
+    tick)."""
 
     switch: Switch = Switch()
-    x_r: list | None = None
-    xd_r: list | None = None
+    reference: NewReference | None = None
+
+
+def leading_coordinate(x: list, outline, axis: int) -> float:
+    """Where along the approach ``axis`` the tool's leading point is at pose ``x`` = (y, z, theta):
+    the furthest, towards +, of the ``outline`` discs (along, across, radius in the TCP frame; the
+    tool axis points along theta). On the rotation axis, theta itself."""
+    if axis == 2:
+        return x[2]
+    c, s = math.cos(x[2]), math.sin(x[2])
+    if axis == 0:
+        return x[0] + max(along * c - across * s + radius for along, across, radius in outline)
+    return x[1] + max(along * s + across * c + radius for along, across, radius in outline)
 
 
 def switch_fraction(previous: float, x_along: float, start_m: float, ramp_m: float) -> float:
-    """The switch's progress after this tick, from the TCP's position ``x_along`` on the approach
-    axis: its advance past ``start_m`` over the transition's length ``ramp_m``, within [0, 1] (a
-    step at ``start_m`` when ``ramp_m`` is 0), and never less than ``previous``."""
+    """The switch's progress after this tick, from the leading point's position ``x_along`` on the
+    approach axis: its advance past ``start_m`` over the transition's length ``ramp_m``, within
+    [0, 1] (a step at ``start_m`` when ``ramp_m`` is 0), and never less than ``previous``."""
     advance = x_along - start_m
     if advance < 0.0:
         return previous
@@ -72,18 +90,24 @@ def position_acceleration(ref: Ref, x, x_rate, kp, kd) -> list:
 
 
 class _Hybrid(Controller):
-    def __init__(self, model, gains: HybridGains, task, dt) -> None:
+    def __init__(self, model, gains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
         if task.switch_start_m is None:
             raise ValueError("task.switch_start_m is required by the hybrid laws: where along the approach axis "
                              "the selection switch begins")
         self._kpp, self._kdp = list(gains.kpp), list(gains.kdp)
-        self._ramp_m = gains.switch_steps * gains.switch_step_m
+        self._ramp_m = self.transition_m(gains)
+
+    @staticmethod
+    def transition_m(gains) -> float:
+        """The transition section's length along the approach axis (m)."""
+        return gains.switch_steps * gains.switch_step_m
 
     def switched_position_law(self, switch: Switch, d: Dynamics, x_rate, ref: Ref):
         """(switch, diag S, a_T): the switch's progress and eq. 14's position acceleration."""
         task = self.task
-        switch = Switch(switch_fraction(switch.fraction, d.x[task.approach_axis], task.switch_start_m, self._ramp_m))
+        leading = leading_coordinate(d.x, task.tool_outline, task.approach_axis)
+        switch = Switch(switch_fraction(switch.fraction, leading, task.switch_start_m, self._ramp_m))
         s = selection_diagonal(switch.fraction, task.force_axes)
         return switch, s, position_acceleration(ref, d.x, x_rate, self._kpp, self._kdp)
 
@@ -97,13 +121,13 @@ class HybridPF(_Hybrid):
 
     F and F' are the filtered F_e and its backward difference: on a noisy sensor F' is noisy, which
     is the paper's objection to this law. C (m/N, rad/(N m)) is the assumed contact compliance that
-    turns eq. 15's force dynamics into an acceleration; Kvf X' is active damping (see ``HybridGains``).
-    F_e has the tool's inertia removed (``contact_wrench_from_sensor``): uncompensated, it closes a
-    positive loop through J^T F_e that ran the arm away in free space. Inputs: q, q', the sensor
-    reading, X_d, F_d and their rates. Outputs: torques (N m) and diag(S)."""
+    turns eq. 15's force dynamics into an acceleration; Kvf X' is active damping (see
+    ``HybridPFAbruptGains``). F_e has the tool's inertia removed (``contact_wrench_from_sensor``):
+    uncompensated, it closes a positive loop through J^T F_e that ran the arm away in free space.
+    Inputs: q, q', the sensor reading, X_d, F_d and their rates. Outputs: torques (N m) and diag(S)."""
 
     id = "hybrid_pf"
-    default_gains = HybridGains()
+    default_gains = HybridPFGains()
 
     def initial_memory(self) -> Switch:
         return Switch()
@@ -119,43 +143,60 @@ class HybridPF(_Hybrid):
 
 
 class HybridPFAbrupt(HybridPF):
-    """``hybrid_pf`` with the selection matrix switched in one tick: no transition section
-    (``switch_steps = 0``)."""
+    """``hybrid_pf`` with the selection matrix switched in one tick: a transition section of no
+    length, so its gains have no switch steps."""
 
     id = "hybrid_pf_abrupt"
-    default_gains = replace(HybridGains(), switch_steps=0)
+    default_gains = HybridPFAbruptGains()
+
+    @staticmethod
+    def transition_m(gains) -> float:
+        return 0.0
 
 
 class HybridImpedance(_Hybrid):
-    """Hybrid impedance control (section 2.4): PD computed torque (eq. 14) in the position
-    subspace; in the force subspace, impedance with the inner position loop (eqs. 11-12) driven by
-    the force error with no stiffness term,
+    """Hybrid impedance control, as section 2.4 chooses it: "impedance control with inner position
+    control loop is chosen as the force controller and PD-type computed torque controller is chosen
+    as the position controller", combined through S as in eq. 13:
 
-        Md (Xd'' - Xr'') + Bd (Xd' - Xr') = F_e - F_d,   a_F = Xr'' + Kp (Xr - X) + Kd_i (Xr' - X'),
+        tau = M J^-1 (a - J' theta') + V + G + J^T (I - S) F_e,   a = S a_T + (I - S) a_F
+        a_T = Xd'' + Kpp (Xd - X) + Kdp (Xd' - X')                                      (eq. 14)
+        Md (Xd'' - Xr'') + Bd (Xd' - Xr') + Kd (Xd - Xr) = F_e                           (eq. 11)
+        a_F = Xr'' + Kp (Xr - X) + Kd_i (Xr' - X')                                       (eq. 12)
 
-    so the force settles at F_d without any force derivative. X_r starts at the tool's pose when
-    the switch begins; F_e is compensated in the force subspace only (``force_subspace``; the paper
-    does not print this law's torque). Outputs: torques (N m), X_r (= X_d on position axes), diag(S)."""
+    Eqs. 11-12 are impedance_inner's, by the same functions (``new_reference``,
+    ``inner_loop_acceleration``) and the same gains: Md, the compliant Kd (on every axis; only the
+    force axes' share is used), Bd critical, the inner loop's Kp, Kd_i. X_r is integrated from
+    X_d at the first tick, so in free space it stays on X_d ("in absence of contact, the new
+    reference trajectory is same as the original desired trajectory", 3.2.2) and the two
+    subspaces' laws agree there: the switch then changes nothing until contact.
+
+    F_d does not enter. Eq. 11's right-hand side is F_e, and the paper gives hybrid impedance no
+    equation of its own; it finds its results "similar to that of experiments using impedance
+    control" (3.2.3) and sets its contact-stability experiment beside impedance control's (3.3).
+    So the force along a force axis is set as impedance control sets it, by where X_d is placed:
+    it settles at Kd (X_d - X_surface), which the scenes provide (the peg's X_d follows the bore
+    with F_d = 0; the plate's X_d runs ``press_mm`` past the wall). Driving eq. 11 by F_e - F_d
+    instead would count the push twice on the plate (F_d + Kd (X_d - X_wall)). The contact wrench
+    is compensated in the force subspace only (``force_subspace``; eqs. 12 and 13 write J^T F_e in
+    full, for a law in one subspace). Outputs: torques (N m), X_r where S < 1 (X_d on the
+    position axes), diag(S)."""
 
     id = "hybrid_impedance"
     default_gains = HybridImpedanceGains()
+
+    def __init__(self, model, gains: HybridImpedanceGains, task, dt) -> None:
+        super().__init__(model, gains, task, dt)
+        self._md, self._bd, self._kd = impedance_matrices(gains.md, gains.kd_compliant)
+        self._inner_kp, self._inner_kd = list(gains.inner_kp), list(gains.inner_kd)
 
     def initial_memory(self) -> SwitchAndReference:
         return SwitchAndReference()
 
     def law(self, memory: SwitchAndReference, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
-        g = self.gains
         switch, s, a_t = self.switched_position_law(memory.switch, d, x_rate, ref)
-        kp, kd = self._kpp, self._kdp
-        if switch.fraction == 0.0:
-            return LawOutput(computed_torque(d, a_t, force_subspace(s, f_e)), ref.x, s, memory._replace(switch=switch))
-        x_r = d.x if memory.x_r is None else memory.x_r  # X_r starts at the tool's pose
-        xd_r = x_rate if memory.xd_r is None else memory.xd_r
-        md, bd, dt = g.md_force, g.bd_force, self.dt
-        xdd_r = [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd_r[i]) - (f_e[i] - ref.f[i])) / md[i] for i in range(3)]
-        xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
-        x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
-        a = [s[i] * a_t[i] + (1.0 - s[i]) * (xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]))
-             for i in range(3)]
-        x_logged = [x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
-        return LawOutput(computed_torque(d, a, force_subspace(s, f_e)), x_logged, s, SwitchAndReference(switch, x_r, xd_r))
+        r, xdd_r = new_reference(memory.reference, ref, f_e, self._md, self._bd, self._kd, self.dt)  # eq. 11
+        a_f = inner_loop_acceleration(r, xdd_r, d.x, x_rate, self._inner_kp, self._inner_kd)  # eq. 12
+        a = [s[i] * a_t[i] + (1.0 - s[i]) * a_f[i] for i in range(3)]
+        x_logged = [r.x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
+        return LawOutput(computed_torque(d, a, force_subspace(s, f_e)), x_logged, s, SwitchAndReference(switch, r))

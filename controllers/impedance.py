@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from .base import Controller, LawOutput, Ref, computed_torque, per_axis
-from .gains import ImpedanceGains, critical
+from .gains import ImpedanceGains, ImpedanceInnerGains, critical
 from .model import Dynamics
 
 
@@ -17,6 +17,11 @@ def target_acceleration(ref: Ref, x, xd, f_e, md, bd, kd) -> list:
     return [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd[i]) + kd[i] * (ref.x[i] - x[i]) - f_e[i]) / md[i] for i in range(3)]
 
 
+def impedance_matrices(md, kd) -> tuple[list, list, list]:
+    """(Md, Bd, Kd) of a diagonal target impedance as lists, Bd critical: 2 sqrt(Kd Md)."""
+    return list(md), list(critical(tuple(kd), tuple(md))), list(kd)
+
+
 class NewReference(NamedTuple):
     """The reference a law integrates (eq. 11): X_r and its rate, plain lists."""
 
@@ -24,13 +29,26 @@ class NewReference(NamedTuple):
     xd_r: list
 
 
+def new_reference(previous: "NewReference | None", ref: Ref, f_e, md, bd, kd, dt: float) -> tuple[NewReference, list]:
+    """eq. 11, Md (Xd'' - Xr'') + Bd (Xd' - Xr') + Kd (Xd - Xr) = F_e, over one tick: (X_r and X_r'
+    after it, X_r''), by semi-implicit Euler from ``previous`` (X_d and its rate before the first
+    tick: in free space X_r stays on X_d)."""
+    x_r, xd_r = (ref.x, ref.xd) if previous is None else previous
+    xdd_r = target_acceleration(ref, x_r, xd_r, f_e, md, bd, kd)
+    xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
+    return NewReference([x_r[i] + xd_r[i] * dt for i in range(3)], xd_r), xdd_r
+
+
+def inner_loop_acceleration(r: NewReference, xdd_r: list, x, x_rate, kp, kd) -> list:
+    """eq. 12's bracket: Xr'' + Kp (Xr - X) + Kd_i (Xr' - X'), X_r'' fed forward (see
+    ``ImpedanceInner``)."""
+    return [xdd_r[i] + kp[i] * (r.x_r[i] - x[i]) + kd[i] * (r.xd_r[i] - x_rate[i]) for i in range(3)]
+
+
 class _ImpedanceLaw(Controller):
     def __init__(self, model, gains: ImpedanceGains, task, dt) -> None:
         super().__init__(model, gains, task, dt)
-        self._md = list(gains.md)
-        self._kd = per_axis(task, gains.kd_stiff, gains.kd_compliant)
-        self._bd = list(critical(tuple(self._kd), gains.md))
-        self._inner_kp, self._inner_kd = list(gains.inner_kp), list(gains.inner_kd)
+        self._md, self._bd, self._kd = impedance_matrices(gains.md, per_axis(task, gains.kd_stiff, gains.kd_compliant))
 
 
 class Impedance(_ImpedanceLaw):
@@ -57,18 +75,18 @@ class ImpedanceInner(_ImpedanceLaw):
         eq. 11:  Md (Xd'' - Xr'') + Bd (Xd' - Xr') + Kd (Xd - Xr) = F_e      -> integrated for X_r
         eq. 12:  tau = M J^-1 [Xr'' + Kp (Xr - X) + Kd_i (Xr' - X') - J' theta'] + V + G + J^T F_e
 
-    X_r is integrated with semi-implicit Euler at the control period. Eq. 12 as printed has no
-    Xr'' term; it is added as feed-forward (X_r'' is known exactly from eq. 11), which makes the
-    inner error obey e'' + Kd_i e' + Kp e = 0. Logged: X_r, the paper's "new reference trajectory"."""
+    X_r is integrated with semi-implicit Euler at the control period (``new_reference``). Eq. 12 as
+    printed has no Xr'' term; it is added as feed-forward (X_r'' is known exactly from eq. 11), which
+    makes the inner error obey e'' + Kd_i e' + Kp e = 0. Logged: X_r, the paper's "new reference
+    trajectory"."""
 
     id = "impedance_inner"
 
+    def __init__(self, model, gains: ImpedanceInnerGains, task, dt) -> None:
+        super().__init__(model, gains, task, dt)
+        self._inner_kp, self._inner_kd = list(gains.inner_kp), list(gains.inner_kd)
+
     def law(self, memory: "NewReference | None", t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
-        x_r, xd_r = (ref.x, ref.xd) if memory is None else memory  # X_r starts on X_d
-        xdd_r = target_acceleration(ref, x_r, xd_r, f_e, self._md, self._bd, self._kd)  # eq. 11
-        dt = self.dt
-        xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
-        x_r = [x_r[i] + xd_r[i] * dt for i in range(3)]
-        kp, kd = self._inner_kp, self._inner_kd
-        a = [xdd_r[i] + kp[i] * (x_r[i] - d.x[i]) + kd[i] * (xd_r[i] - x_rate[i]) for i in range(3)]  # eq. 12
-        return LawOutput(computed_torque(d, a, f_e), x_r, [1.0, 1.0, 1.0], NewReference(x_r, xd_r))
+        r, xdd_r = new_reference(memory, ref, f_e, self._md, self._bd, self._kd, self.dt)  # eq. 11
+        a = inner_loop_acceleration(r, xdd_r, d.x, x_rate, self._inner_kp, self._inner_kd)  # eq. 12
+        return LawOutput(computed_torque(d, a, f_e), r.x_r, [1.0, 1.0, 1.0], r)

@@ -32,7 +32,7 @@ import numpy as np
 import pymunk
 
 from . import chipmunk as cp
-from .arm import N_JOINTS, ArmParams
+from .arm import N_JOINTS, ArmParams, ToolParams
 from .scenes import Mount, Scene
 from .sensor import SensorParams, WristSensor
 
@@ -48,6 +48,19 @@ _IMPULSE = cp.MOTOR_IMPULSE_WORD  # cp.motor_impulse, inlined: it runs per joint
 _TOOL_CATEGORY = 0b01
 PLATE_CORNER_RADIUS_M = 0.001
 _ENV_CATEGORY = 0b10
+
+
+def tool_outline(tool: ToolParams) -> tuple[tuple[float, float, float], ...]:
+    """The colliding end of the tool in its TCP frame, as discs (along the tool axis, across it,
+    radius; m): the peg's chamfered tip as polygon vertices (radius 0), the plate's two rounded
+    corners. The plant builds the tool's collision shapes from it; a controller gets it as plain
+    data in its task (the point of it that leads along the approach drives the hybrid switch)."""
+    r = tool.width_m / 2
+    if tool.shape == "peg":
+        c = min(tool.tip_chamfer_m, r / 2)
+        return ((-c, -r, 0.0), (0.0, -r + c, 0.0), (0.0, r - c, 0.0), (-c, r, 0.0))
+    corner = PLATE_CORNER_RADIUS_M
+    return tuple((-corner, side * (r - corner), corner) for side in (-1, 1))
 
 
 @dataclass(frozen=True)
@@ -222,11 +235,10 @@ class Plant:
         contact is then a single point and its moment about the TCP exact."""
         tool, body, x0 = self.arm.tool, self.links[2], self.arm.links[2].length_m
         r, x1 = tool.width_m / 2, x0 + tool.length_m
+        end = tool_outline(tool)
         if tool.shape == "peg":
-            c = min(tool.tip_chamfer_m, r / 2)
-            return [pymunk.Poly(body, [(x0, -r), (x1 - c, -r), (x1, -r + c), (x1, r - c), (x1 - c, r), (x0, r)])]
-        corner = PLATE_CORNER_RADIUS_M
-        return [pymunk.Circle(body, corner, (x1 - corner, side * (r - corner))) for side in (-1, 1)]
+            return [pymunk.Poly(body, [(x0, -r), *((x1 + along, across) for along, across, _ in end), (x0, r)])]
+        return [pymunk.Circle(body, radius, (x1 + along, across)) for along, across, radius in end]
 
     def _build_environment(self) -> None:
         """Each of the scene's surfaces (its convex polygons) on the ground, rigidly, or each on its

@@ -89,8 +89,9 @@ press_mm = [3.0]
     metrics = pl.read_parquet(out / "metrics.parquet")
     assert set(metrics["scene"]) == {"peg_wall"} and set(metrics["log"]) == {"complete"}
     steady = dict(metrics.select("controller", "steady_force_error_n").iter_rows())
-    # hybrid impedance holds F_d = 10 N; impedance_inner presses with its stiffness, 600 N/m x 3 mm
-    assert steady["hybrid_impedance"] < 1.5
+    # both press with eq. 11's stiffness, 600 N/m x 3 mm, against F_d = 10 N: hybrid impedance's
+    # force direction is impedance_inner's law
+    assert steady["hybrid_impedance"] == pytest.approx(10.0 - 600.0 * 0.003, abs=0.3)
     assert steady["impedance_inner"] == pytest.approx(10.0 - 600.0 * 0.003, abs=0.3)
     assert metrics["success"].null_count() == 2  # the paper's success criteria are the peg's and the plate's
     assert metrics["insertion_time_s"].null_count() == 2  # a peg metric: not this scene's

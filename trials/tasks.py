@@ -13,7 +13,7 @@ import numpy as np
 
 import controllers as C
 from controllers.model import ik
-from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams
+from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams, tool_outline
 from contract.records import check_section
 
 from .params import TrialParams
@@ -66,7 +66,8 @@ def build(params: TrialParams) -> TrialSetup:
     kind = SCENE_KINDS[params.scene]
     scene, tool = kind.build(params, mount, scene_extra)
     start, end, force = (np.array(v, dtype=float) for v in kind.path(params, scene))
-    task = kind.task(params, scene)
+    # the switch follows the tool's leading point, whatever the scene: the task carries the tool's end
+    task = dataclasses.replace(kind.task(params, scene), tool_outline=tool_outline(tool))
     arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction))
     arm_record = check_section("arm", dataclasses.asdict(arm))  # the contract's layout, for the model and the log
     model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale)
