@@ -39,7 +39,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .base import Task, per_axis
-from .gains import ImpedanceGains, critical
+from .gains import HybridImpedanceGains, ImpedanceInnerGains, critical
 from .model import ArmModel, jacobian, mass_matrix
 
 DRIFT_TOLERANCE = 1e-9  # |z - 1| below this: a free direction, not a mode (see the module docstring)
@@ -182,16 +182,18 @@ def law_parameters(law_id: str, gains, task: Task, model: ArmModel, q, lam: np.n
 
 
 def impedance_parameters(gains, task: Task) -> dict:
+    """Md, Kd, critical Bd of eqs. 8 and 11, and eq. 12's inner loop where the law has one (eq. 10
+    has none: its entries are then absent)."""
     kd = np.array(per_axis(task, gains.kd_stiff, gains.kd_compliant))
-    return {"md": np.array(gains.md), "kd": kd, "bd": np.array(critical(tuple(kd), gains.md)),
-            "kp": np.array(gains.inner_kp), "kv": np.array(gains.inner_kd)}
+    inner = {"kp": np.array(gains.inner_kp), "kv": np.array(gains.inner_kd)} if hasattr(gains, "inner_kp") else {}
+    return {"md": np.array(gains.md), "kd": kd, "bd": np.array(critical(tuple(kd), gains.md)), **inner}
 
 
-def force_direction_gains(gains) -> ImpedanceGains:
-    """Hybrid impedance's force directions run eqs. 11-12 with impedance_inner's parameters: its
-    own where its gains hold them, else impedance_inner's defaults."""
-    names = [f.name for f in fields(ImpedanceGains)]
-    return ImpedanceGains(**{name: getattr(gains, name) for name in names if hasattr(gains, name)})
+def force_direction_gains(gains: HybridImpedanceGains) -> ImpedanceInnerGains:
+    """Hybrid impedance's force directions run eqs. 11-12 with its own target impedance and inner
+    loop; its Kd is the compliant one on every axis (S keeps the position axes' share at 0)."""
+    names = [f.name for f in fields(ImpedanceInnerGains) if f.name != "kd_stiff"]
+    return ImpedanceInnerGains(kd_stiff=gains.kd_compliant, **{name: getattr(gains, name) for name in names})
 
 
 def col(v) -> np.ndarray:
