@@ -609,7 +609,7 @@ def _prediction(tr: Trial, key: str):
     """A value of the log's ``stability`` record (the linear analysis at the trial's least stable
     operating point, docs/stability.md), checked against its schema."""
     if tr.stability is None:
-        raise Unavailable("no stability record in the log")
+        raise NotApplicable("the log has no stability record (written before it existed)")
     try:
         return records.check_stability_record(tr.stability)[key]
     except records.RecordError as error:
