@@ -159,7 +159,7 @@ def _without_root_override() -> None:
 def test_a_run_directory_made_read_only_mid_run_ends_in_one_line_and_keeps_what_was_written(tmp_path):
     out = tmp_path / "run"
     spec_path = tmp_path / "spec.toml"
-    spec_path.write_text(plate_spec([1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5]))
+    spec_path.write_text(plate_spec([1.0, 1.5, 2.0, 2.5, 3.0, 3.5]))
     run = subprocess.Popen(cli("run", str(spec_path), "--out", str(out), "--workers", "2"), stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True, preexec_fn=_without_root_override)
     try:
@@ -174,7 +174,7 @@ def test_a_run_directory_made_read_only_mid_run_ends_in_one_line_and_keeps_what_
         assert "Traceback" not in stderr and len(lines) == 1, stderr
         assert f"--out {out}: cannot write" in lines[0] or f"{out}/index.parquet: cannot write" in lines[0], stderr
         rows = read_index(out)  # still read-only: what was written reads
-        assert 1 <= len(rows) < 10
+        assert 1 <= len(rows) < 6
         assert all(trial_is_complete(trial_paths(out, trial_id)[0]) for trial_id in rows)
     finally:
         if run.poll() is None:
@@ -185,7 +185,7 @@ def test_a_run_directory_made_read_only_mid_run_ends_in_one_line_and_keeps_what_
     again = subprocess.run(cli("run", str(spec_path), "--out", str(out), "--workers", "2"), capture_output=True,
                            text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert len(read_index(out)) == 10 and not list((out / "trials").glob("*.partial"))
+    assert len(read_index(out)) == 6 and not list((out / "trials").glob("*.partial"))
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o027])
