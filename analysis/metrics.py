@@ -19,12 +19,16 @@ import orjson
 import polars as pl
 from scipy.signal import butter, sosfilt
 
+from .kinematics import contact_torque_nm
 from .registry import METRICS, NotApplicable, Null, Unavailable, metric
 from .trial import Trial
 
 # --- parameters of the definitions (stated in the docstrings that use them) ---------------------
-DEPTH_TOLERANCE_M = 1.0e-3
-ALIGNED_DEG = 0.2
+# Parallel: the tilt whose moment at the impedance laws' rotational target stiffness (Kd_theta =
+# 3 N m/rad, their gains' kd_compliant) equals one standard deviation of the sensor's moment noise
+# (0.3 N x 1/30 m = 0.01 N m at the default sensor_noise_n): 0.01 / 3 rad = 0.19 deg. A smaller
+# tilt the law cannot tell from the noise of the moment it reacts to.
+ALIGNED_DEG = math.degrees((0.3 / 30.0) / 3.0)
 SWITCH_SETTLE_S = 0.2
 SWITCH_MIN_SPAN_S = 0.5
 LOSS_MIN_GAP_S = 0.005
@@ -42,6 +46,11 @@ FIT_MAX_CONDITION = 1.0e3
 # sqrt(Kd / Md) / 2 pi = 1.7 Hz (600 N/m, 5 kg). Chosen, stated in the metric's definition.
 FIT_BAND_HZ = 8.0
 FIT_EDGE_S = 0.2  # the filter's start-up at the beginning of each contact run
+# The oscillation's envelope is compared between a window at the start of the hold and one at its
+# end: 1 s holds >= 9 periods of the slowest mode the laws show (9.5 Hz), and a hold of >= 4 s puts
+# the windows' centres >= 3 s apart, long enough for a mode growing at 0.3 /s to more than double.
+ENVELOPE_WINDOW_S = 1.0
+ENVELOPE_HOLD_S = 4.0
 
 #: The topics any metric reads (the others are not decoded).
 TOPICS = ("/joint_state", "/ee", "/ee_desired", "/ee_reference", "/contact", "/selection")
@@ -117,17 +126,29 @@ def _sensor_range(tr: Trial) -> tuple[float, float, float]:
     return tuple(float(v) for v in tr.meta("sensor", "range"))  # type: ignore[return-value]
 
 
+def _full_depth_y(tr: Trial) -> float:
+    """The tip's Y at full depth: the desired path's end (``trajectory.end[0]``) less the depth
+    tolerance, which is the stand-off the path itself keeps from the bore's bottom
+    (``scene.bottom_y_m`` - end): a tip within that distance of the path's end is as deep as the
+    path asks, to the precision the path states."""
+    end_y = float(tr.meta("trajectory", "end")[0])
+    return end_y - (float(tr.meta("scene", "bottom_y_m")) - end_y)
+
+
 @metric("success", "", pl.Boolean)
 def success(tr: Trial) -> bool:
     """Whether the task was done, judged at the end of a trial that ran to its end
     (status ``ok`` or an unindexed complete log; a ``diverged`` or ``error`` trial is False; an
     unfinished log is null).
-    peg: the TCP (peg tip) ends within 1.0 mm of the desired path's end in Y
-    (``trajectory.end[0]``, itself 0.5 mm short of the bore's bottom: full depth), i.e.
-    y(t_last) >= end_y - 1.0 mm, and the contact force never exceeded the wrist sensor's range on
+    peg: the TCP (peg tip) ends at full depth, y(t_last) >= end_y - d, where end_y is the desired
+    path's end in Y (``trajectory.end[0]``) and the depth tolerance d is the stand-off the path keeps
+    from the bore's bottom, d = ``scene.bottom_y_m`` - end_y (0.5 mm: the tip within 1 mm of the
+    bottom); insertion_depth_m gives the depth itself; and the contact force never exceeded the wrist sensor's range on
     any axis (max |fy| and max |fz| of ``/contact`` below the metadata's ``sensor.range``: the
     JR3's Table 1 ranges, 200 N along the tool axis (Y here) and 100 N across it).
-    plate: |final_tilt_deg| < 0.2 deg, ``in_contact`` on every sample of the last 0.5 s, and
+    plate: |final_tilt_deg| < 0.19 deg (the tilt whose moment at the impedance laws' rotational
+    stiffness, 3 N m/rad, is the sensor's moment noise, 0.01 N m), ``in_contact`` on every sample of
+    the last 0.5 s, and
     steady_force_error_n <= 20 % of |F_d| along the push axis (1 N if F_d = 0)."""
     if tr.scene not in ("peg", "plate"):
         raise NotApplicable(f"no success criterion for scene {tr.scene}")
@@ -140,7 +161,6 @@ def success(tr: Trial) -> bool:
         raise Unavailable(f"the log is not whole (log {tr.log})")
     if tr.scene == "peg":
         ee = tr.topic("/ee")
-        end_y = float(tr.meta("trajectory", "end")[0])
         y = tr.column("/ee", "y", ee)
         if not np.isfinite(y[-1]):
             return False
@@ -149,7 +169,7 @@ def success(tr: Trial) -> bool:
         fz = np.abs(tr.column("/contact", "fz", contact))
         limit = _sensor_range(tr)
         in_range = bool(np.nanmax(fy) < limit[0] and np.nanmax(fz) < limit[1])
-        return bool(y[-1] >= end_y - DEPTH_TOLERANCE_M) and in_range
+        return bool(y[-1] >= _full_depth_y(tr)) and in_range
     aligned = abs(tr.value("final_tilt_deg")) < ALIGNED_DEG
     contact = tr.topic("/contact")
     window = tr.last_window(contact, "/contact")
@@ -172,14 +192,13 @@ def contact_onset_s(tr: Trial) -> float:
 
 @metric("insertion_time_s", "s", pl.Float64)
 def insertion_time_s(tr: Trial) -> float:
-    """Peg only. Time from contact onset to the first ``/ee`` sample at full depth,
-    y >= trajectory.end[0] - 1.0 mm, s. For a peg that never touches, from the tip crossing the
+    """Peg only. Time from contact onset to the first ``/ee`` sample at full depth (as in
+    success: y >= end_y - (bottom_y_m - end_y)), s. For a peg that never touches, from the tip crossing the
     entry face (y >= scene.entry_y_m). Null if full depth is never reached."""
     tr.require_scene("peg")
     ee = tr.topic("/ee")
     t, y = ee["t"].to_numpy(), tr.column("/ee", "y", ee)
-    end_y = float(tr.meta("trajectory", "end")[0])
-    deep = np.nan_to_num(y, nan=-np.inf) >= end_y - DEPTH_TOLERANCE_M
+    deep = np.nan_to_num(y, nan=-np.inf) >= _full_depth_y(tr)
     if not deep.any():
         raise tr.absent("full depth never reached")
     t_deep = float(t[int(np.argmax(deep))])
@@ -252,6 +271,13 @@ def _switch_span(tr: Trial) -> tuple[float, float]:
     return t_start, t_done
 
 
+def _switch_window(tr: Trial) -> tuple[float, float]:
+    """switch_transient_n's window: from the switch's start to 0.2 s after the later of its
+    completion and 0.5 s after its start, s."""
+    t_start, t_done = _switch_span(tr)
+    return t_start, max(t_done, t_start + SWITCH_MIN_SPAN_S) + SWITCH_SETTLE_S
+
+
 @metric("switch_transient_n", "N", pl.Float64)
 def switch_transient_n(tr: Trial) -> float:
     """Peak in-plane contact force sqrt(fy^2 + fz^2) of ``/contact`` from the switch's start
@@ -260,8 +286,7 @@ def switch_transient_n(tr: Trial) -> float:
     the force axes equals its final logged value. (b) gives an abrupt switch the same 0.7 s
     window as the paper's 5-step one (at most 0.5 s at the default 0.1 s a step), so the two are
     compared over equal spans. Null if there is no switch."""
-    t_start, t_done = _switch_span(tr)
-    t_end = max(t_done, t_start + SWITCH_MIN_SPAN_S) + SWITCH_SETTLE_S
+    t_start, t_end = _switch_window(tr)
     contact = tr.topic("/contact")
     tc = contact["t"].to_numpy()
     inside = (tc >= t_start) & (tc <= t_end)
@@ -319,8 +344,8 @@ def tracking_rmse_m(tr: Trial) -> float:
 def alignment_time_s(tr: Trial) -> float:
     """Plate only. Time from contact onset until the plate is parallel to the wall for good:
     t_a - contact_onset_s, where t_a is the first ``/ee`` sample at or after onset from which
-    |theta| < 0.2 deg holds on every later sample (the wall's face is vertical, so theta = 0 is
-    parallel), s. 0 if already aligned at onset. Null if |theta| >= 0.2 deg at the end or the
+    |theta| < 0.19 deg (as in success) holds on every later sample (the wall's face is vertical, so
+    theta = 0 is parallel), s. 0 if already aligned at onset. Null if |theta| >= 0.19 deg at the end or the
     tool never touched. Steady: needs the log to reach the trial's end."""
     tr.require_scene("plate")
     onset = tr.value("contact_onset_s")
@@ -332,7 +357,7 @@ def alignment_time_s(tr: Trial) -> float:
     after = t >= onset
     bad = np.flatnonzero(off & after)
     if bad.size and bad[-1] == len(t) - 1:
-        raise tr.absent(f"|theta| >= {ALIGNED_DEG} deg at the end")
+        raise tr.absent(f"|theta| >= {ALIGNED_DEG:.2g} deg at the end")
     if not bad.size:
         return 0.0
     return float(t[bad[-1] + 1] - onset)
@@ -411,17 +436,22 @@ def peak_torque_nm(tr: Trial) -> float:
     return float(np.nanmax(tau))
 
 
-def _ripple(t: np.ndarray, x: np.ndarray, window: np.ndarray) -> float:
-    """RMS over the samples ``window`` of x minus its RIPPLE_WINDOW_S centred moving average (at
-    the log's ends, the average of the samples there are); null samples left out of both."""
+def _detrended(t: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x minus its RIPPLE_WINDOW_S centred moving average (at the log's ends, the average of the
+    samples there are); null samples stay null and are left out of the average."""
     half = int(round(RIPPLE_WINDOW_S / 2 / float(np.median(np.diff(t))))) if t.size > 1 else 0
     finite = np.isfinite(x)
     sums = np.concatenate(([0.0], np.cumsum(np.where(finite, x, 0.0))))
     counts = np.concatenate(([0], np.cumsum(finite)))
     i = np.arange(x.size)
     lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, x.size)
-    average = (sums[hi] - sums[lo]) / np.maximum(counts[hi] - counts[lo], 1)
-    residual = (x - average)[window & finite]
+    return x - (sums[hi] - sums[lo]) / np.maximum(counts[hi] - counts[lo], 1)
+
+
+def _ripple(t: np.ndarray, x: np.ndarray, window: np.ndarray) -> float:
+    """RMS over the samples ``window`` of x minus its RIPPLE_WINDOW_S centred moving average
+    (``_detrended``); null samples left out."""
+    residual = _detrended(t, x)[window & np.isfinite(x)]
     if residual.size == 0:
         raise Unavailable("no finite samples in the window")
     return float(np.sqrt(np.mean(residual * residual)))
@@ -603,6 +633,125 @@ def target_mass_kg(tr: Trial) -> float:
     return _target_gain(tr, 1)
 
 
+@metric("insertion_depth_m", "m", pl.Float64)
+def insertion_depth_m(tr: Trial) -> float:
+    """Peg only. How deep the tip ends: y(t_last) - ``scene.entry_y_m``, the TCP's Y on the last
+    ``/ee`` sample less the bore's entry face, m (the bore is ``scene.bottom_y_m`` - entry_y_m deep;
+    negative: the tip ends before the face). The number behind success's full depth. Steady: needs
+    the log to reach the trial's end."""
+    tr.require_scene("peg")
+    ee = tr.topic("/ee")
+    tr.require_full_length(ee, "/ee")
+    return float(tr.column("/ee", "y", ee)[-1]) - float(tr.meta("scene", "entry_y_m"))
+
+
+@metric("target_force_n", "N", pl.Float64)
+def target_force_n(tr: Trial) -> float:
+    """F_d along the task's force direction (that of steady_force_error_n), from
+    ``trajectory.force``: the force the task asks for there, N (peg Z: 0; plate Y: the push force)."""
+    axis = tr.push_axis()
+    if axis == 2:
+        raise NotApplicable("the force direction is a moment axis")
+    return float(tr.meta("trajectory", "force")[axis])
+
+
+@metric("peak_contact_torque_nm", "N m", pl.Float64)
+def peak_contact_torque_nm(tr: Trial) -> float:
+    """The joint torque the contact adds: max over samples and joints of |(J(q)^T F_c)_j|, with F_c
+    the ``/contact`` wrench (fy, fz, mx at the TCP, the tick's mean) and J(q) the TCP Jacobian
+    (eq. 3) at the ``/joint_state`` q of the same sample time, computed from the log's ``arm`` record
+    (link lengths, the tool's length). Eq. 1's contact term: the part of the torque a
+    gravity-compensating law must add because of the contact, which peak_torque_nm (gravity
+    included) does not separate. N m; 0 for a tool that never touched."""
+    both = tr.topic("/joint_state").join(tr.topic("/contact"), on="t", how="inner")
+    if both.height == 0:
+        raise Unavailable("/joint_state and /contact share no sample times")
+    q = np.column_stack([tr.column("/joint_state", f"q{j}", both) for j in range(3)])
+    wrench = np.column_stack([tr.column("/contact", name, both) for name in ("fy", "fz", "mx")])
+    torque = np.abs(contact_torque_nm(tr.meta("arm"), q, wrench))
+    if np.all(np.isnan(torque)):
+        raise Unavailable("/joint_state q or /contact wrench all null")
+    return float(np.nanmax(torque))
+
+
+@metric("switch_engaged", "", pl.Boolean)
+def switch_engaged(tr: Trial) -> bool:
+    """Whether the selection switch can change a force: the tool touches (``/contact``
+    in_contact) on a sample of the switch's window (that of switch_transient_n), or F_d
+    (``trajectory.force``) is non-zero on a force axis (``task.force_axes``), which the switch hands
+    to force control. If neither, the switch only trades position for force control of a free tool
+    asked for no force, and its transient is nothing to compare. Null if there is no switch."""
+    t_start, t_end = _switch_window(tr)
+    contact = tr.topic("/contact")
+    tc = contact["t"].to_numpy()
+    touching = tr.column("/contact", "in_contact", contact)[(tc >= t_start) & (tc <= t_end)]
+    force = tr.meta("trajectory", "force")
+    asked = any(f and float(force[i]) != 0.0 for i, f in enumerate(tr.force_axes()))
+    return bool(touching.any() or asked)
+
+
+def _hold_windows(tr: Trial) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, the force along the task's force direction less its 0.2 s moving average, which
+    samples are in each of the two envelope windows) of ``/contact``."""
+    axis = tr.push_axis()
+    if axis == 2:
+        raise NotApplicable("the force direction is a moment axis")
+    hold = float(tr.param("hold_s"))
+    if hold < ENVELOPE_HOLD_S - T_EPS_S:
+        raise NotApplicable(f"hold of {hold:g} s: shorter than the {ENVELOPE_HOLD_S:g} s the envelope needs")
+    contact = tr.topic("/contact")
+    tr.require_full_length(contact, "/contact")
+    t = contact["t"].to_numpy()
+    t_hold = float(tr.meta("trajectory", "duration_s")) - hold
+    first = (t >= t_hold - T_EPS_S) & (t < t_hold + ENVELOPE_WINDOW_S)
+    last = t > t[-1] - ENVELOPE_WINDOW_S
+    return t, _detrended(t, tr.column("/contact", ("fy", "fz")[axis], contact)), np.stack([first, last])
+
+
+def _peak_to_peak(x: np.ndarray) -> float:
+    finite = x[np.isfinite(x)]
+    if finite.size == 0:
+        raise Unavailable("no finite /contact samples in an envelope window")
+    return float(finite.max() - finite.min())
+
+
+@metric("force_envelope_n", "N", pl.Float64)
+def force_envelope_n(tr: Trial) -> float:
+    """The contact force's oscillation at the end of the hold: peak-to-peak, over the log's last
+    1 s, of the ``/contact`` force along the task's force direction (that of steady_force_error_n:
+    peg Z, the lateral force; plate Y) less its 0.2 s centred moving average (as in
+    force_ripple_n: modes above 5 Hz remain), N. 0 for a tool out of contact then. Null unless the
+    trial holds its desired path's end for >= 4 s (``hold_s``) and the log reaches its end."""
+    _, force, windows = _hold_windows(tr)
+    return _peak_to_peak(force[windows[1]])
+
+
+@metric("force_envelope_growth", "", pl.Float64)
+def force_envelope_growth(tr: Trial) -> float:
+    """Whether the oscillation grows over the hold: force_envelope_n over the same peak-to-peak in
+    the first 1 s of the hold (from ``trajectory.duration_s`` - ``hold_s``, when the desired path
+    stops). > 1: the envelope grew; a stationary oscillation gives about 1. Null where
+    force_envelope_n is, or if the first window's peak-to-peak is 0 (no force then)."""
+    _, force, windows = _hold_windows(tr)
+    first = _peak_to_peak(force[windows[0]])
+    if first == 0.0:
+        raise NotApplicable("no contact force at the start of the hold")
+    return _peak_to_peak(force[windows[1]]) / first
+
+
+@metric("tilt_envelope_deg", "deg", pl.Float64)
+def tilt_envelope_deg(tr: Trial) -> float:
+    """Plate only. How far from parallel the plate still swings: max |theta| of ``/ee`` over the
+    log's last 1 s, deg (final_tilt_deg is the mean, which a rocking plate brings near 0). Steady:
+    needs the log to reach the trial's end."""
+    tr.require_scene("plate")
+    ee = tr.topic("/ee")
+    tr.require_full_length(ee, "/ee")
+    t = ee["t"].to_numpy()
+    theta = tr.column("/ee", "theta", ee)[t > t[-1] - ENVELOPE_WINDOW_S]
+    return float(np.degrees(np.nanmax(np.abs(theta))))
+
+
 DESIGN_COLUMNS = (
     "trial_id", "controller", "scene", "clearance_mm", "tilt_deg", "seed", "status", "success",
     "contact_onset_s", "insertion_time_s", "peak_contact_force_n", "reference_shift_z_m",
@@ -613,7 +762,9 @@ DESIGN_COLUMNS = (
 MECHANISM_COLUMNS = (
     "switch_torque_jump_nm", "peak_torque_nm", "torque_ripple_nm", "in_contact_fraction",
     "force_ripple_n", "realised_stiffness_n_per_m", "realised_damping_ns_per_m", "realised_mass_kg",
-    "target_stiffness_n_per_m", "target_damping_ns_per_m", "target_mass_kg",
+    "target_stiffness_n_per_m", "target_damping_ns_per_m", "target_mass_kg", "insertion_depth_m",
+    "target_force_n", "peak_contact_torque_nm", "switch_engaged", "force_envelope_n",
+    "force_envelope_growth", "tilt_envelope_deg",
 )
 if tuple(METRICS) != DESIGN_COLUMNS + MECHANISM_COLUMNS:
     raise RuntimeError("METRICS must register DESIGN.md's columns, then the mechanisms', in order")

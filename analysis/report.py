@@ -29,8 +29,8 @@ import polars as pl
 from contract.files import read_parquet, write_atomically
 
 from . import figures, naming, studies
-from .claims import (CALIBRATED, ENVIRONMENT_AXIS, GAINS_AXIS, NOT_TESTED, TESTS, VERDICT_RULES,
-                     claims_by_group, claims_table, holds_over, tally)
+from .claims import (CALIBRATED, ENVIRONMENT_AXIS, GAINS_AXIS, NOT_APPLICABLE, NOT_TESTED, TESTS,
+                     VERDICT_RULES, claims_by_group, claims_table, holds_over, tally)
 from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
                        render_markdown, table)
 from .selection import figure_trials, nominal, ordered
@@ -126,11 +126,13 @@ def claims_blocks(claims: pl.DataFrame, metrics: pl.DataFrame) -> list[Block]:
     headline = ", ".join(f"{counts[v]} {v}" for v in TESTS)
     blocks = [p(f"{tested} claims tested: {headline} ({_seeds_text(metrics)}). "
                 f"{counts[CALIBRATED]} calibrated (shown apart: {VERDICT_RULES['calibrated']}); "
-                f"{counts[NOT_TESTED]} not tested (the run lacks the trials their rules need).")]
+                f"{counts[NOT_TESTED]} not tested (the run lacks the trials their rules need); "
+                f"{counts[NOT_APPLICABLE]} not applicable ({VERDICT_RULES['not applicable']}).")]
     blocks.append(p(f"Verdict rules: comparison claims — {VERDICT_RULES['comparison']}. 'About' "
                     f"claims — {VERDICT_RULES['about']}. Seeds — {VERDICT_RULES['seeds']}. The "
-                    "margins (larger: > 10 %, excessive: > 1.5 x, similar: ratio 0.8-1.25) are fixed "
-                    "in analysis/claims.py, the same for every controller. Claims are tested on the "
+                    "margins and tolerances are named constants in analysis/claims.py and "
+                    "analysis/metrics.py, each with its reason, which the rule column states; the same "
+                    "for every controller. Claims are tested on the "
                     "trials at the nominal parameters (no label) and on the variations each rule "
                     "names. Each claim's comparisons are listed below the tables."))
     blocks.append(table(CLAIM_HEADERS, _claim_rows(claims.filter(pl.col("verdict") != CALIBRATED))))
@@ -472,7 +474,7 @@ def main(rundir: str) -> int:
     complete = metrics.filter(pl.col("log") == "complete").height
     counts = tally(written["claims"])
     verdicts = ", ".join(f"{counts[v]} {v}" for v in TESTS)
-    apart = ", ".join(f"{counts[v]} {v}" for v in (CALIBRATED, NOT_TESTED))
+    apart = ", ".join(f"{counts[v]} {v}" for v in (CALIBRATED, NOT_TESTED, NOT_APPLICABLE))
     print(f"forcelab report: {n} trials analysed ({complete} complete logs, {incomplete} incomplete, "
           f"{no_log} missing; {diverged} diverged, {errored} error) in "
           f"{time.perf_counter() - started:.1f} s")

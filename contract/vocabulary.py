@@ -19,5 +19,13 @@ FAULT_CODES = ("non_finite_joint_state", "non_finite_wrench", "singular_jacobian
 #: tool axis); Mx-Mz 7 N m. In forcelab's sensor frame (fy along the tool axis, fz across it, mx):
 JR3_RANGE = (200.0, 100.0, 7.0)
 
+#: The claims table's verdicts. The outcomes of a test: reproduced, partly, not reproduced;
+#: calibrated: the result follows from a parameter chosen to produce it (shown, not evidence); not
+#: tested: the run lacks the trials the rule needs; not applicable: the mechanism cannot decide the
+#: comparison here (two laws that never touch compared on a contact force), shown, never counted.
+REPRODUCED, PARTLY, NOT_REPRODUCED = "reproduced", "partly", "not reproduced"
+CALIBRATED, NOT_TESTED, NOT_APPLICABLE = "calibrated", "not tested", "not applicable"
+VERDICTS = (REPRODUCED, PARTLY, NOT_REPRODUCED, CALIBRATED, NOT_TESTED, NOT_APPLICABLE)
+
 #: The arm is drawn for the viewers (Rerun, Foxglove's /scene) every this many control ticks.
 ARM_EVERY_TICKS = 10

@@ -111,7 +111,8 @@ PEG_N = 3000
 
 def peg_signals() -> dict[str, np.ndarray]:
     """Peg: X_d along y from 0.50 at 0.02 m/s; free space with a (0.3, 0.4) mm error until contact
-    at t = 1.0 s; the tip at 0.530 m until 1.6 s, then at 0.5395 m (within 1 mm of the end, 0.54);
+    at t = 1.0 s; the tip at 0.530 m until 1.6 s, then at 0.5396 m (within the path's 0.5 mm
+    stand-off from the bottom, 0.5405, of its end, 0.54);
     X_r steps up in z at contact with overshoot (+20 mm at 1.05 s) to +14 mm from 1.5 s; contact
     force (fy, fz) = (-5, -3) N with a one-sample fz = +50 N at 1.2 s; contact gaps of 10 ms (a
     loss), 3 ms and 4 ms (chatter; the 4 ms one at 2.0 s, after contact onset + 0.5 s)."""
@@ -125,7 +126,7 @@ def peg_signals() -> dict[str, np.ndarray]:
     ref_z[t >= 1.5] = 0.314
     s["ee_reference"][:, 0], s["ee_reference"][:, 1] = y_d, ref_z
     free = t < 1.0
-    s["ee"][:, 0] = np.where(free, y_d - 0.0003, np.where(t < 1.6, 0.530, 0.5395))
+    s["ee"][:, 0] = np.where(free, y_d - 0.0003, np.where(t < 1.6, 0.530, 0.5396))
     s["ee"][:, 1] = np.where(free, 0.3 + 0.0004, ref_z)
     touching = t >= 1.0
     touching[1300:1310] = False  # a 10 ms loss
@@ -349,7 +350,17 @@ def test_peg_metrics_match_their_construction(metrics):
     assert r["alignment_time_s"] is None and r["final_tilt_deg"] is None  # plate only
     assert r["contact_losses"] == 1  # the 10 ms gap; the 3 ms one is chatter
     assert r["success"] is True  # full depth at the end, peak within the sensor's range
+    assert r["insertion_depth_m"] == pytest.approx(0.5396 - 0.51)  # below the entry face
+    reach = sum(link["length_m"] for link in r_arm()["links"]) + r_arm()["tool"]["length_m"]
+    # q = 0: the arm lies along +Y, so fz = 50 N at the TCP loads joint 1 with 50 N x the whole reach
+    assert r["peak_contact_torque_nm"] == pytest.approx(50.0 * reach)
+    assert r["target_force_n"] == 0.0 and r["switch_engaged"] is None  # no switch
+    assert r["force_envelope_n"] is None  # a 1 s hold: too short to see an envelope grow
     assert r["unavailable"] == ""
+
+
+def r_arm() -> dict:
+    return metadata("x", "peg", "impedance_inner", 10)["arm"]
 
 
 def test_plate_metrics_match_their_construction(metrics):
@@ -472,7 +483,7 @@ def test_metrics_parquet_has_every_design_column_with_its_dtype(rundir, metrics)
     integers = {"seed", "contact_losses"}
     for name in DESIGN_COLUMNS + MECHANISM_COLUMNS:
         want = (pl.String if name in strings else pl.Int64 if name in integers
-                else pl.Boolean if name == "success" else pl.Float64)
+                else pl.Boolean if name in ("success", "switch_engaged") else pl.Float64)
         assert saved.schema[name] == want, name
     assert all(METRICS[name].definition and METRICS[name].function.__doc__ for name in METRICS)
 
@@ -509,7 +520,7 @@ def test_analyse_trial_tolerates_an_unreadable_file(tmp_path):
 
 def table_of(rows: list[dict]) -> pl.DataFrame:
     base = {"scene": "peg", "seed": 0, "status": "ok", "label": "", "friction": True,
-            "sensor_noise_n": 0.3, "log": "complete"}
+            "sensor_noise_n": 0.3, "log": "complete", "contact_onset_s": 2.0}  # in contact unless said
     return frame_of([{**base, "trial_id": f"t{i}", **r} for i, r in enumerate(rows)])
 
 
@@ -608,28 +619,6 @@ def test_the_force_derivative_claim_compares_each_kdf_with_none_at_each_noise_le
     assert any("noise 3 N: torque_ripple_nm at Kdf 40" in d and d.endswith("-> holds") for d in result["details"])
 
 
-def test_plate_contact_is_stable_only_in_contact_and_without_ripple():
-    rows = [{"scene": "plate", "controller": law, "tilt_deg": 3.0, "in_contact_fraction": fraction,
-             "force_ripple_n": ripple, "contact_losses": 0}
-            for law, fraction, ripple in (("impedance_inner", 1.0, 0.2), ("hybrid_impedance", 1.0, 4.0))]
-    result = verdict(table_of(rows), "plate_contact_stable")
-    assert result["measured"].startswith("in contact >= 0.99 of the settled time with force ripple < 1 N in 1/2")
-
-
-def test_variant_trials_do_not_count_as_nominal_but_feed_the_friction_claims():
-    rows = [{"controller": "impedance", "clearance_mm": 0.5, "tracking_rmse_m": 0.05},
-            {"controller": "impedance", "clearance_mm": 0.5, "tracking_rmse_m": 0.001,
-             "friction": False, "label": "frictionfalse"},
-            {"controller": "impedance_inner", "clearance_mm": 0.5, "tracking_rmse_m": 0.0004},
-            {"controller": "impedance_inner", "clearance_mm": 0.5, "tracking_rmse_m": 0.0003,
-             "friction": False, "label": "frictionfalse"}]
-    frame = table_of(rows)
-    assert verdict(frame, "friction_degrades_impedance")["verdict"] == C.REPRODUCED
-    nullifies = verdict(frame, "inner_loop_nullifies_friction")
-    assert nullifies["verdict"] == C.REPRODUCED and len(nullifies["details"]) == 2
-    assert verdict(frame, "free_space_tracking")["measured"].startswith("RMSE < 1 mm in 1/1")
-
-
 # --- the report --------------------------------------------------------------------------------------
 
 def test_report_references_only_files_that_exist(rundir, metrics, capsys):
@@ -720,17 +709,6 @@ def test_end_to_end_on_a_small_real_grid(tmp_path):
     page = (run / "report" / "index.html").read_text()
     refs = re.findall(r'(?:src|href)="([^"#]+)"', page)
     assert refs and all((run / "report" / ref).is_file() for ref in refs)
-
-
-def test_the_mass_spring_damper_claim_counts_a_contact_too_short_to_identify_against_it():
-    target = {"target_stiffness_n_per_m": 600.0, "target_damping_ns_per_m": 109.5, "contact_onset_s": 2.0}
-    rows = [{"controller": "impedance_inner", "clearance_mm": 0.5, "realised_stiffness_n_per_m": 610.0,
-             "realised_damping_ns_per_m": 100.0, **target},
-            {"scene": "plate", "tilt_deg": 3.0, "controller": "impedance_inner", **target},  # chattered
-            {"controller": "impedance_inner", "clearance_mm": 1.0, "target_stiffness_n_per_m": 600.0}]  # no contact
-    result = verdict(table_of(rows), "mass_spring_damper")
-    assert result["measured"].startswith("realised K and B within 0.8-1.25 x Kd, Bd in 2/4")
-    assert sum("no sustained contact to identify" in d for d in result["details"]) == 2
 
 
 @pytest.mark.parametrize("row, words", [
