@@ -618,21 +618,21 @@ def check_inner_loop_realised_impedance(m: pl.DataFrame) -> Result:
 
 
 def contact_stable(r: dict) -> bool | None:
-    """The stability rule for one trial: the oscillation's envelope does not grow over the hold
-    (force_envelope_growth <= GROWTH_LIMIT, or the envelope within the sensor noise's
-    NOISE_ENVELOPE_SIGMAS); and where the task asks for a force (F_d != 0), contact is never lost
-    and the force ripple stays below lift-off's margin. None without an envelope (a hold too short)."""
+    """The stability rule for one trial: contact, once made, is never lost (contact_losses 0); the
+    oscillation's envelope does not grow over the hold (force_envelope_growth <= GROWTH_LIMIT, or
+    the envelope within NOISE_ENVELOPE_SIGMAS of the sensor's noise); and where the task asks for a
+    force (F_d != 0), the force ripple stays below lift-off's margin. None without an envelope (a
+    hold too short)."""
     envelope, growth = r.get("force_envelope_n"), r.get("force_envelope_growth")
     if envelope is None:
         return None
     noise = r.get("sensor_noise_n") or 0.0
     growing = envelope > NOISE_ENVELOPE_SIGMAS * noise and (growth is None or growth > GROWTH_LIMIT)
+    losses = r.get("contact_losses")
+    kept = losses is None or losses == 0  # None: never in contact, nothing to lose
     f_d = abs(r.get("target_force_n") or 0.0)
-    if f_d == 0.0:
-        return not growing
-    ripple, losses = r.get("force_ripple_n"), r.get("contact_losses")
-    kept = losses is not None and losses == 0
-    steady = ripple is not None and ripple < f_d / (LIFTOFF_MARGIN * math.sqrt(2.0))
+    ripple = r.get("force_ripple_n")
+    steady = f_d == 0.0 or (ripple is not None and ripple < f_d / (LIFTOFF_MARGIN * math.sqrt(2.0)))
     return bool(kept and steady and not growing)
 
 
@@ -656,8 +656,8 @@ def _stability(frame: pl.DataFrame, controllers: tuple[str, ...], scenes: tuple[
 STABILITY_RULE = (f"stable: the contact force's oscillation (peak-to-peak along the force direction) "
                   f"grows by no more than {GROWTH_LIMIT:g} x from the hold's first to its last second "
                   f"({WHY_GROWTH}), or stays within {NOISE_ENVELOPE_SIGMAS:g} sigma of the sensor noise "
-                  f"({WHY_NOISE_ENVELOPE}); where F_d != 0, also no contact loss ({WHY_LOSSES}) and "
-                  f"force ripple < |F_d| / ({LIFTOFF_MARGIN:g} sqrt 2) ({WHY_LIFTOFF}); {WHY_HOLD}")
+                  f"({WHY_NOISE_ENVELOPE}); no contact loss once in contact ({WHY_LOSSES}); where "
+                  f"F_d != 0, force ripple < |F_d| / ({LIFTOFF_MARGIN:g} sqrt 2) ({WHY_LIFTOFF}); {WHY_HOLD}")
 
 
 def check_inner_loop_contact_frictionless(m: pl.DataFrame) -> Result:
