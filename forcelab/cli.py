@@ -14,8 +14,10 @@ the field and the value; nothing already written is lost), 130 on Ctrl-C.
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import sys
@@ -186,10 +188,13 @@ def _run(args) -> int:
 
 
 def _trial(args) -> int:
+    from trials import pool
     from trials.batch import check_rundir
     from trials.rundir import RunLock
     from trials.runner import run_trial
     from trials.tasks import build
+
+    pool.end_with_parent()  # a trial whose shell is gone ends, its partial files removed
 
     fields = {k: v for k, v in vars(args).items() if k in TrialParams.__dataclass_fields__ and v is not None}
     try:
@@ -199,8 +204,11 @@ def _trial(args) -> int:
         raise BadInput(str(error)) from None
     out = check_rundir(args.out)
     started = time.perf_counter()
-    with RunLock(out):  # DIR may be a run directory another run is writing
-        row = run_trial(params, out, recording=args.recordings)
+    try:
+        with RunLock(out):  # DIR may be a run directory another run is writing
+            row = run_trial(params, out, recording=args.recordings)
+    except SystemExit as ended:  # SIGTERM: the partial files are gone, the lock released; skip a slow teardown
+        os._exit(ended.code)
     reason = f" ({row['reason']})" if row["reason"] else ""
     print(f"forcelab trial {row['trial_id']}: {row['status']}{reason}; {row['sim_s']:.2f} s simulated in "
           f"{time.perf_counter() - started:.2f} s -> {out / 'trials'}")
@@ -306,7 +314,34 @@ def _report(args) -> int:
     return report_main(str(args.rundir))
 
 
+def _interrupted(error: BaseException | None) -> bool:
+    """Ctrl-C, or an error raised because of one (a class body interrupted becomes a RuntimeError)."""
+    while error is not None:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        error = error.__cause__ or error.__context__
+    return False
+
+
+def _interrupt_again(hook, unraisable) -> None:
+    """Ctrl-C that landed in a finalizer (pymunk frees its spaces in ``ffi.gc`` callbacks) is
+    printed and dropped there; raise it again, for the code the finalizer interrupted."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt):
+        _thread.interrupt_main()
+    else:
+        hook(unraisable)
+
+
 def main(argv: list[str] | None = None) -> int:
+    hook = sys.unraisablehook
+    sys.unraisablehook = functools.partial(_interrupt_again, hook)
+    try:
+        return _main(argv)
+    finally:
+        sys.unraisablehook = hook
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         args = _parser().parse_args(argv)
     except SystemExit as done:  # --help (0) or a malformed command line (2, already said)
@@ -316,9 +351,13 @@ def main(argv: list[str] | None = None) -> int:
     except BadInput as error:
         print(f"forcelab {args.command}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as error:
+        if not _interrupted(error):
+            raise
     except KeyboardInterrupt:
-        print(f"forcelab {args.command}: interrupted; completed trials are kept, run again to resume", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        pass
+    print(f"forcelab {args.command}: interrupted; completed trials are kept, run again to resume", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

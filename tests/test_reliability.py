@@ -65,7 +65,8 @@ def test_ctrl_c_to_the_process_group_kills_the_workers_at_once(tmp_path):
     wait_for(lambda: len(read_index(out)) >= 1 if (out / "index.parquet").exists() else False, 120,
              "the first trial")
     family = psutil.Process(process.pid).children(recursive=True)
-    workers = [p for p in family if "forkserver" not in " ".join(p.cmdline())]
+    workers = [p for p in family if p.ppid() != process.pid]  # forked by the fork server
+    assert len(workers) == 2 and all(str(out / ".lock") in [f.path for f in p.open_files()] for p in workers)
     sent = time.monotonic()
     os.killpg(process.pid, signal.SIGINT)
     _, stderr = process.communicate(timeout=60)

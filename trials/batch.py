@@ -25,16 +25,15 @@ import shutil
 import signal
 import socket
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from contract.files import MCAP_SUFFIX, METRICS, PARTIAL_SUFFIX, REPORT, RRD_SUFFIX, SPEC, TRIALS
+from contract.files import METRICS, PARTIAL_SUFFIX, REPORT, SPEC, TRIALS
 
 from . import pool
 from .errors import BadInput
 from .params import TrialParams
-from .rundir import (RunLock, log_outcome, read_index, trial_is_complete, trial_paths, write_atomically,
+from .rundir import (RunLock, log_outcome, read_index, trial_is_complete, trial_of, trial_paths, write_atomically,
                      write_index)
 from .spec import Spec, SpecError, parse
 
@@ -82,8 +81,8 @@ def _remove_trial_files(rundir: Path, keep: set[str]) -> int:
     """Delete the logs of trials not in ``keep``; returns how many trials had files."""
     removed = set()
     for path in (rundir / TRIALS).iterdir():
-        trial_id = path.name.split(".", 1)[0]
-        if trial_id not in keep and path.suffix in (MCAP_SUFFIX, RRD_SUFFIX, PARTIAL_SUFFIX):
+        trial_id = trial_of(path)
+        if trial_id is not None and trial_id not in keep:
             path.unlink(missing_ok=True)
             removed.add(trial_id)
     return len(removed)
@@ -137,9 +136,12 @@ def prepare(rundir: Path, spec: Spec, force: bool, recordings: bool | None = Non
 
 
 def _run_one(params: TrialParams, rundir: str, recording: bool, spawn: str | None) -> dict:
+    """One trial in a pool worker or a Ray task: it ends with its parent (the fork server; the
+    raylet), removing its partial files, and leaves Ctrl-C to the lead."""
     from .runner import run_trial  # in a worker: already imported by the fork server
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides about Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    pool.end_with_parent()
     return run_trial(params, Path(rundir), recording=recording, spawn=spawn)
 
 
@@ -183,7 +185,7 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
         try:
             if todo:
                 runner = _run_ray if executor == "ray" else _run_local
-                runner(todo, rundir, workers or os.cpu_count() or 1, address, recording, spawn, record)
+                runner(todo, rundir, workers or os.cpu_count() or 1, address, recording, spawn, record, lock)
         finally:
             # an index with nothing new is left as it is (a run with every trial done writes nothing)
             if _reconcile(rundir, by_id, rows) or written or removed:
@@ -198,7 +200,7 @@ def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict
     many it entered."""
     entered = 0
     for path in (rundir / TRIALS).glob(f"*{PARTIAL_SUFFIX}"):
-        if path.name.split(".", 1)[0] in by_id:
+        if trial_of(path) in by_id:
             path.unlink(missing_ok=True)
     for trial_id, params in by_id.items():
         if trial_id in rows:
@@ -214,30 +216,15 @@ def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict
     return entered
 
 
-def _run_local(todo, rundir, workers, address, recording, spawn, record) -> None:
+def _run_local(todo, rundir, workers, address, recording, spawn, record, lock) -> None:
     if workers == 1:
         from .runner import run_trial
 
         for params in todo:
             record(run_trial(params, rundir, recording=recording, spawn=spawn))
         return
-    executor = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=pool.context())
-    try:
-        pending = {executor.submit(_run_one, params, str(rundir), recording, spawn) for params in todo}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                record(future.result())
-    except BaseException:
-        # the processes first: shutdown() forgets them
-        processes = list((getattr(executor, "_processes", None) or {}).values())
-        for process in processes:
-            process.kill()
-        executor.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            process.join(timeout=2.0)
-        raise
-    executor.shutdown()
+    pool.run(_run_one, [(params, str(rundir), recording, spawn) for params in todo], workers, record,
+             hold_fd=lock.fd)
 
 
 def _check_ray_address(address: str) -> None:
@@ -254,7 +241,7 @@ def _check_ray_address(address: str) -> None:
         raise BadInput(f"--address {address}: no Ray cluster answers there ({reason})") from None
 
 
-def _run_ray(todo, rundir, workers, address, recording, spawn, record) -> None:
+def _run_ray(todo, rundir, workers, address, recording, spawn, record, lock) -> None:
     try:
         import ray
     except ImportError:

@@ -1,19 +1,40 @@
-"""The local executor's worker processes and how they start.
+"""The local executor's worker processes: how they start, how they get work, and how they end.
 
 Workers fork from a fork server that has imported the trial runner once (rerun, pymunk, numpy:
 about half a second of imports). ``spawn`` would re-import all of that in every worker; a plain ``fork`` of the
 batch process would copy the threads of polars and tqdm. The server's imports are the batch's
 start-up cost, so ``start_early`` lets the command line start it before its own imports, and the
 two overlap on separate cores.
+
+Every process of a run ends with the run, however the run ends:
+
+- the fork server is started with Ctrl-C blocked and ignores it from its first import
+  (``trials.forkserver``), and the kernel kills it when the thread that started it dies;
+- a worker leaves Ctrl-C to the lead, gets one job at a time over its own pipe (so none starts a
+  job once the lead has stopped handing them out), and ends on SIGTERM, which the kernel sends it
+  when the fork server, its parent, dies (``end_with_parent``): a trial in progress unwinds and
+  removes its partial files;
+- on any exception in the lead, Ctrl-C included, ``run`` kills the workers and waits for them.
+
+Linux has the parent-death signal (``prctl(PR_SET_PDEATHSIG)``); elsewhere a worker outlives a
+killed lead until its job ends.
 """
 
 from __future__ import annotations
 
+import atexit
+import ctypes
 import multiprocessing.forkserver
-from multiprocessing import get_context
+import os
+import signal
+import sys
+from collections import deque
+from multiprocessing import connection, get_context, reduction, resource_tracker
 from multiprocessing.context import BaseContext
 
-PRELOAD = ["trials.runner"]
+PRELOAD = ["trials.forkserver", "trials.runner"]
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+LEAD_PID_ENV = "FORCELAB_LEAD_PID"  # the fork server's parent, as the fork server finds it in its environment
 
 
 def context() -> BaseContext:
@@ -24,6 +45,122 @@ def context() -> BaseContext:
 
 
 def start_early() -> None:
-    """Start the fork server now; it imports ``PRELOAD`` while the caller goes on."""
+    """Start the fork server now; it imports ``PRELOAD`` while the caller goes on. Ctrl-C is blocked
+    while it is spawned (the server inherits the mask and ignores the signal before unblocking it),
+    so a Ctrl-C in that moment reaches this process alone, a moment later. The server is told this
+    process's pid, to end at once if this process died before the server armed its parent-death
+    signal."""
     context()
-    multiprocessing.forkserver.ensure_running()
+    if getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None) is None:
+        atexit.register(_kill_forkserver)
+    resource_tracker.ensure_running()  # first: it unblocks Ctrl-C once it has spawned its own process
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    os.environ[LEAD_PID_ENV] = str(os.getpid())
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        del os.environ[LEAD_PID_ENV]
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
+def _kill_forkserver() -> None:
+    """At this process's exit: the server, which may still be importing, before its parent-death
+    signal is armed."""
+    pid = getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None)
+    if pid is not None:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def die_with_parent(signum: int) -> bool:
+    """Ask the kernel to send ``signum`` to this process when its parent dies (strictly: when the
+    parent's thread that forked it ends). False where the platform has no such signal."""
+    if not sys.platform.startswith("linux"):
+        return False
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0:
+        raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG)")
+    return True
+
+
+def _exit_on_sigterm(signum, frame) -> None:
+    raise SystemExit(128 + signum)  # unwinds: the recorder removes its partial files on the way out
+
+
+def end_with_parent() -> None:
+    """From now on this process ends by ``SystemExit`` on SIGTERM, and gets a SIGTERM when its
+    parent dies: a trial in progress unwinds through the recorder, which removes its partial files.
+    For a pool worker, a Ray task, and ``forcelab trial``."""
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    die_with_parent(signal.SIGTERM)
+
+
+def alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this machine."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's
+        return True
+    return True
+
+
+def _serve(channel, lead: int, target) -> None:
+    """A worker: ``target(*job)`` for each job the lead sends, until it sends None or is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the lead decides about Ctrl-C
+    end_with_parent()
+    if not alive(lead):  # the lead died before the parent-death signal was armed
+        return
+    try:
+        held = reduction.recv_handle(channel)  # noqa: F841 - held open while this worker lives
+        while (job := channel.recv()) is not None:
+            channel.send(target(*job))
+    except EOFError:  # the lead is gone
+        return
+
+
+def run(target, jobs, workers: int, on_result, *, hold_fd: int) -> None:
+    """``target(*job)`` for every job, on ``workers`` processes; ``on_result(value)`` here, as each
+    returns. ``hold_fd``: an open file every worker holds while it lives (the run directory's lock,
+    whose ``flock`` then outlives the lead as long as any worker does)."""
+    start_early()
+    pending = deque(jobs)
+    lead = os.getpid()
+    ctx = context()
+    processes = []
+    busy = {}  # the lead's end of each working worker's pipe -> its process
+    try:
+        for _ in range(min(workers, len(pending))):
+            mine, theirs = ctx.Pipe()
+            process = ctx.Process(target=_serve, args=(theirs, lead, target), daemon=True)
+            process.start()
+            processes.append(process)
+            theirs.close()
+            reduction.send_handle(mine, hold_fd, process.pid)
+            mine.send(pending.popleft())
+            busy[mine] = process
+        while busy:
+            for channel in connection.wait(list(busy)):
+                try:
+                    value = channel.recv()
+                except EOFError:
+                    process = busy[channel]
+                    process.join(1.0)
+                    raise RuntimeError(f"a pool worker (pid {process.pid}) ended with exit code "
+                                       f"{process.exitcode} before returning its result") from None
+                on_result(value)
+                if pending:
+                    channel.send(pending.popleft())
+                else:
+                    channel.send(None)
+                    del busy[channel]
+    except BaseException:
+        for process in processes:
+            process.kill()
+        raise
+    finally:
+        for process in processes:
+            process.join()

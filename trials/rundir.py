@@ -16,15 +16,26 @@ import os
 import socket
 from pathlib import Path
 
-from contract.files import INDEX, LOCK, MCAP_SUFFIX, RRD_SUFFIX, TRIALS, write_atomically
+from contract.files import INDEX, LOCK, MCAP_SUFFIX, PARTIAL_SUFFIX, RRD_SUFFIX, TRIALS, write_atomically
 
 from .errors import BadInput
+from .pool import alive
 
 
 
 def trial_paths(rundir: Path, trial_id: str) -> tuple[Path, Path]:
     folder = Path(rundir) / TRIALS
     return folder / f"{trial_id}{MCAP_SUFFIX}", folder / f"{trial_id}{RRD_SUFFIX}"
+
+
+def trial_of(path: Path) -> str | None:
+    """The trial id a file under RUNDIR/trials belongs to (``<id>.mcap``, ``<id>.rrd``, either
+    ``.partial``), or None for any other file. Suffixes are stripped, not split at: ids hold dots."""
+    name = Path(path).name.removesuffix(PARTIAL_SUFFIX)
+    for suffix in (MCAP_SUFFIX, RRD_SUFFIX):
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name.removesuffix(suffix)
+    return None
 
 
 def trial_is_complete(mcap_path: Path) -> bool:
@@ -83,9 +94,11 @@ def read_index(rundir: Path) -> dict[str, dict]:
 
 
 class RunLock:
-    """Exclusive ownership of a run directory, for one process: an ``flock`` on ``RUNDIR/.lock``,
-    which the kernel releases when the holder dies, so a lock left by a dead process is taken over.
-    The file names the holder (``pid host``) for the message a second run gets."""
+    """Exclusive ownership of a run directory: an ``flock`` on ``RUNDIR/.lock``, held by the run and
+    by each of its pool workers (they share the lock's open file), which the kernel releases when
+    the last of them dies. So a lock that is free was left by a run none of whose processes still
+    writes here, and is taken over; one held by the workers of a run whose lead is gone is refused
+    like a live run's. The file names the lead (``pid host``) for the message a second run gets."""
 
     def __init__(self, rundir: Path) -> None:
         self.path = Path(rundir) / LOCK
@@ -103,6 +116,9 @@ class RunLock:
             holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "another process"
             os.close(fd)
             pid, _, host = holder.partition(" ")
+            if host == socket.gethostname() and pid.isdigit() and not alive(int(pid)):
+                raise BadInput(f"--out {self.path.parent}: processes of a killed forcelab run (pid {pid}) still hold "
+                               "it; wait for them to end or use another --out") from None
             raise BadInput(f"--out {self.path.parent}: in use by another forcelab run (pid {pid} on {host or '?'}); "
                            "wait for it to finish or use another --out") from None
         previous = os.pread(fd, 200, 0).decode(errors="replace").strip()
@@ -112,6 +128,13 @@ class RunLock:
         os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
         self._fd = fd
         return self
+
+    @property
+    def fd(self) -> int:
+        """The lock's open file: a process holding a copy of it holds the lock."""
+        if self._fd is None:
+            raise RuntimeError("RunLock.fd of a lock not held")
+        return self._fd
 
     def release(self) -> None:
         if self._fd is None:

@@ -173,6 +173,10 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         row.update(status="error", reason=f"{type(error).__name__}: {error}", ticks=count,
                    wall_s=time.perf_counter() - started)
         return row
+    except BaseException:  # interrupted (Ctrl-C, SIGTERM, the parent's death): nothing partial stays
+        if recorder is not None:
+            recorder.abort()
+        raise
     row.update(ticks=count, sim_s=count * dt)
     if recorder is not None:
         recorder.finish(check_outcome_record({key: row[key] for key in ("status", "reason", "stop_t_s", "ticks", "sim_s")}))
