@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import _thread
 import argparse
+import atexit
 import dataclasses
 import functools
 import json
@@ -333,12 +334,26 @@ def _interrupt_again(hook, unraisable) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (``argv`` None: this process's own, which then ends at once when
+    interrupted) or a list of arguments, for a caller that goes on."""
     hook = sys.unraisablehook
     sys.unraisablehook = functools.partial(_interrupt_again, hook)
     try:
-        return _main(argv)
+        status = _main(argv)
     finally:
         sys.unraisablehook = hook
+    if status == EXIT_INTERRUPTED and argv is None:
+        _exit_now(status)
+    return status
+
+
+def _exit_now(status: int) -> None:
+    """Exit without the interpreter's teardown of every module, which takes a loaded machine most
+    of a second; what must happen at exit (the fork server's end) is in ``atexit``."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    os._exit(status)
 
 
 def _main(argv: list[str] | None) -> int:

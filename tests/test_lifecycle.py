@@ -83,8 +83,17 @@ class _Family:
         self._stop.set()
         self._thread.join()
 
-    def running(self, pids=None) -> list[int]:
-        return [pid for pid, process in self.seen.items() if (pids is None or pid in pids) and _running(process)]
+    def running(self) -> list[int]:
+        """Those still running, but for multiprocessing's resource tracker (it writes nothing, and
+        ends by itself once the run's processes are gone)."""
+        left = []
+        for pid, process in self.seen.items():
+            try:
+                if _running(process) and "resource_tracker" not in " ".join(process.cmdline()):
+                    left.append(pid)
+            except psutil.Error:  # ended meanwhile
+                pass
+        return left
 
 
 def _running(process: psutil.Process) -> bool:
@@ -170,11 +179,10 @@ def test_ctrl_c_at_any_moment_on_a_loaded_machine_ends_the_run_within_a_second(t
             left = family.running()
             family.stop()
             latencies.append(took)
+            print(f"{stage} +{(attempt // len(STAGES)) * 75} ms: exit after {took:.3f} s", flush=True)
             message = (tmp_path / f"err{attempt}.txt").read_text().replace("\r", "\n").strip().splitlines()
             assert lead.returncode == 130 and message[-1] == INTERRUPTED, (stage, lead.returncode, message[-3:])
             assert took < CTRL_C_EXIT_S, f"{stage}: exit took {took:.2f} s"
-            # multiprocessing's resource tracker (it writes nothing) ends by itself once its pipe closes
-            left = [pid for pid in left if "resource_tracker" not in " ".join(family.seen[pid].cmdline())]
             assert not left, f"{stage}: left running {left} (workers {sorted(family.workers)})"
             if out.is_dir() and (out / "trials").is_dir():
                 before = _files(out)

@@ -5,8 +5,8 @@
     RUNDIR/trials/<id>.mcap|.rrd   the logs (the .rrd if the spec's ``recordings``), under their final
                                    names only when complete
 
-A run owns its directory while it runs (``RunLock``): a second run into it is refused, a lock left
-by a dead run is taken over. Resuming: a trial counts as done when its index row says ok or
+A run owns its directory while it runs (``RunLock``, held by the lead and its pool workers): a
+second run into it is refused, a lock left by a run none of whose processes is alive is taken over. Resuming: a trial counts as done when its index row says ok or
 diverged and its log still reads to its summary (a truncated copy is not done); an ``error`` row is
 run again (the software may have been fixed). A different spec in an existing RUNDIR is refused
 unless ``force``, which removes the previous spec's trials. A resumed run keeps the ``recordings``
@@ -14,7 +14,8 @@ setting it started with (RUNDIR/spec.toml): a ``recordings`` argument that contr
 The index is rewritten atomically after every trial, so a killed batch loses at most the trials in
 flight. On Ctrl-C the workers are killed at once, the partial files they leave are removed, and any
 complete log that finished in the meantime is entered in the index from its own ``outcome`` record:
-every final-named log is in the index, and nothing partial carries a final name.
+every final-named log is in the index, and nothing partial carries a final name. However else the
+lead ends, its workers and Ray tasks end with it and remove their own partial files (``trials.pool``).
 """
 
 from __future__ import annotations

@@ -28,6 +28,7 @@ import multiprocessing.forkserver
 import os
 import signal
 import sys
+import threading
 from collections import deque
 from multiprocessing import connection, get_context, reduction, resource_tracker
 from multiprocessing.context import BaseContext
@@ -46,14 +47,17 @@ def context() -> BaseContext:
 
 def start_early() -> None:
     """Start the fork server now; it imports ``PRELOAD`` while the caller goes on. Ctrl-C is blocked
-    while it is spawned (the server inherits the mask and ignores the signal before unblocking it),
-    so a Ctrl-C in that moment reaches this process alone, a moment later. The server is told this
+    while it is spawned (the server inherits the mask and ignores the signal before unblocking it)
+    and deferred here, so a Ctrl-C in that moment reaches this process alone, a moment later. The server is told this
     process's pid, to end at once if this process died before the server armed its parent-death
     signal."""
     context()
     if getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None) is None:
         atexit.register(_kill_forkserver)
     resource_tracker.ensure_running()  # first: it unblocks Ctrl-C once it has spawned its own process
+    deferred = []  # a Ctrl-C meanwhile, raised once the server's pid is known (and killed at exit)
+    here = threading.current_thread() is threading.main_thread()
+    handler = signal.signal(signal.SIGINT, lambda *caught: deferred.append(caught)) if here else None
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     os.environ[LEAD_PID_ENV] = str(os.getpid())
     try:
@@ -61,6 +65,10 @@ def start_early() -> None:
     finally:
         del os.environ[LEAD_PID_ENV]
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+        if here:
+            signal.signal(signal.SIGINT, handler)
+            if deferred and callable(handler):
+                handler(*deferred[0])
 
 
 def _kill_forkserver() -> None:
