@@ -42,6 +42,10 @@ CTRL_C_EXIT_S = 1.0
 # the fork server, each unwinding its trial (~0.05 s of CPU, the partial files removed). Measured
 # 0.1-0.35 s at load 11; the bound promised is 2 s.
 KILLED_RUN_ENDS_S = 2.0
+# the processes of a run that are not workers, after its lead's exit: the resource tracker and a fork
+# server spawned in the moment of the Ctrl-C end once their interpreter has started, which at
+# this load took up to ~2 s (their start-up, ~0.2 s of CPU)
+FAMILY_ENDS_S = 3.0
 # the command as the console script runs it: under ``python -m``, CPython 3.11 turns a Ctrl-C
 # caught after it interrupted a string ``exec`` (dataclasses) into a death by SIGINT
 FORCELAB = [sys.executable, "-c", "import sys; from forcelab.cli import main; sys.exit(main())"]
@@ -83,17 +87,7 @@ class _Family:
         self._stop.set()
         self._thread.join()
 
-    def running(self) -> list[int]:
-        """Those still running, but for multiprocessing's resource tracker (it writes nothing, and
-        ends by itself once the run's processes are gone)."""
-        left = []
-        for pid, process in self.seen.items():
-            try:
-                if _running(process) and "resource_tracker" not in " ".join(process.cmdline()):
-                    left.append(pid)
-            except psutil.Error:  # ended meanwhile
-                pass
-        return left
+
 
 
 def _running(process: psutil.Process) -> bool:
@@ -157,7 +151,7 @@ def test_ctrl_c_at_any_moment_on_a_loaded_machine_ends_the_run_within_a_second(t
     file of the run changes after; nothing partial; every final log complete and indexed."""
     spec = _write_spec(tmp_path, hold=0.8)
     burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2 * (os.cpu_count() or 1))]
-    latencies = []
+    latencies, ended = [], []
     try:
         for attempt in range(20):
             stage = STAGES[attempt % len(STAGES)]
@@ -176,14 +170,20 @@ def test_ctrl_c_at_any_moment_on_a_loaded_machine_ends_the_run_within_a_second(t
             os.killpg(lead.pid, signal.SIGINT)
             lead.wait(30)
             took = time.monotonic() - sent
-            left = family.running()
+            workers_left = [pid for pid in family.workers if _running(family.seen[pid])]
             family.stop()
             latencies.append(took)
             print(f"{stage} +{(attempt // len(STAGES)) * 75} ms: exit after {took:.3f} s", flush=True)
             message = (tmp_path / f"err{attempt}.txt").read_text().replace("\r", "\n").strip().splitlines()
             assert lead.returncode == 130 and message[-1] == INTERRUPTED, (stage, lead.returncode, message[-3:])
             assert took < CTRL_C_EXIT_S, f"{stage}: exit took {took:.2f} s"
-            assert not left, f"{stage}: left running {left} (workers {sorted(family.workers)})"
+            assert not workers_left, f"{stage}: workers left running {workers_left}"
+            # the rest: the fork server (killed at the lead's exit, or if spawned in the very moment of
+            # the Ctrl-C, ending at its first import) and multiprocessing's resource tracker (ending
+            # once its pipe closes), neither of which writes anything
+            left = _still_running(family.seen.values(), FAMILY_ENDS_S)
+            assert not left, f"{stage}: left running {left}"
+            ended.append(time.monotonic() - sent)
             if out.is_dir() and (out / "trials").is_dir():
                 before = _files(out)
                 time.sleep(0.2)
@@ -193,8 +193,9 @@ def test_ctrl_c_at_any_moment_on_a_loaded_machine_ends_the_run_within_a_second(t
         for burner in burners:
             burner.kill()
             burner.wait()
-    print(f"\nCtrl-C to exit, {len(latencies)} runs: median {statistics.median(latencies):.3f} s, "
-          f"max {max(latencies):.3f} s, all {sorted(round(t, 3) for t in latencies)}")
+    for what, times in (("the lead's exit", latencies), ("the last process's end", ended)):
+        print(f"\nCtrl-C to {what}, {len(times)} runs: median {statistics.median(times):.3f} s, "
+              f"max {max(times):.3f} s, all {sorted(round(t, 3) for t in times)}")
 
 
 def _messages(mcap: Path) -> tuple[list, list]:
