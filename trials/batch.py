@@ -6,9 +6,10 @@
                                    names only when complete
 
 A run owns its directory while it runs (``RunLock``, held by the lead and its pool workers): a
-second run into it is refused, a lock left by a run none of whose processes is alive is taken over. Resuming: a trial counts as done when its index row says ok or
-diverged and its log still reads to its summary (a truncated copy is not done); an ``error`` row is
-run again (the software may have been fixed). A different spec in an existing RUNDIR is refused
+second run into it is refused, a lock left by a run none of whose processes is alive is taken
+over. Resuming: a trial counts as done when its index row says ok or diverged and its log still
+reads to its summary (a truncated copy is not done); an ``error`` row is run again (the software
+may have been fixed). A different spec in an existing RUNDIR is refused
 unless ``force``, which removes the previous spec's trials. A resumed run keeps the ``recordings``
 setting it started with (RUNDIR/spec.toml): a ``recordings`` argument that contradicts it is refused.
 The index is rewritten atomically after every trial, so a killed batch loses at most the trials in
@@ -146,6 +147,15 @@ def _run_one(params: TrialParams, rundir: str, recording: bool, spawn: str | Non
     return run_trial(params, Path(rundir), recording=recording, spawn=spawn)
 
 
+def _run_ray_task(lead: tuple[int, str], params: TrialParams, rundir: str, recording: bool,
+                  spawn: str | None) -> dict:
+    """One trial in a Ray task, which on the lead's machine also ends with the lead: its parent, the
+    raylet, outlives a killed lead by seconds."""
+    if lead[1] == socket.gethostname():
+        pool.end_with(lead[0])
+    return _run_one(params, rundir, recording, spawn)
+
+
 def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor: str = "local",
               address: str | None = None, force: bool = False, spawn: str | None = None,
               recordings: bool | None = None, on_start=None, progress=None) -> BatchSummary:
@@ -258,10 +268,11 @@ def _run_ray(todo, rundir, workers, address, recording, spawn, record, lock) -> 
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise BadInput(f"--executor ray{f' --address {address}' if address else ''}: Ray did not start "
                            f"({first})") from None
-    remote = ray.remote(_run_one)
+    remote = ray.remote(_run_ray_task)
+    lead = (os.getpid(), socket.gethostname())
     refs = []
     try:
-        refs = [remote.remote(params, str(rundir), recording, spawn) for params in todo]
+        refs = [remote.remote(lead, params, str(rundir), recording, spawn) for params in todo]
         while refs:
             ready, refs = ray.wait(refs, num_returns=1)
             record(ray.get(ready[0]))

@@ -26,6 +26,7 @@ import atexit
 import ctypes
 import multiprocessing.forkserver
 import os
+import select
 import signal
 import sys
 import threading
@@ -48,9 +49,9 @@ def context() -> BaseContext:
 def start_early() -> None:
     """Start the fork server now; it imports ``PRELOAD`` while the caller goes on. Ctrl-C is blocked
     while it is spawned (the server inherits the mask and ignores the signal before unblocking it)
-    and deferred here, so a Ctrl-C in that moment reaches this process alone, a moment later. The server is told this
-    process's pid, to end at once if this process died before the server armed its parent-death
-    signal."""
+    and deferred here until the server's pid is known, to be killed at this process's exit. The
+    server is told this process's pid, to end at once if this process died before the server armed
+    its parent-death signal."""
     context()
     if getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None) is None:
         atexit.register(_kill_forkserver)
@@ -82,15 +83,14 @@ def _kill_forkserver() -> None:
             pass
 
 
-def die_with_parent(signum: int) -> bool:
+def die_with_parent(signum: int) -> None:
     """Ask the kernel to send ``signum`` to this process when its parent dies (strictly: when the
-    parent's thread that forked it ends). False where the platform has no such signal."""
+    parent's thread that forked it ends). Nothing where the platform has no such signal."""
     if not sys.platform.startswith("linux"):
-        return False
+        return
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG)")
-    return True
 
 
 def _exit_on_sigterm(signum, frame) -> None:
@@ -103,6 +103,28 @@ def end_with_parent() -> None:
     For a pool worker, a Ray task, and ``forcelab trial``."""
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     die_with_parent(signal.SIGTERM)
+
+
+def end_with(lead: int) -> None:
+    """This process gets a SIGTERM (see ``end_with_parent``) when ``lead``, a process on this machine
+    that is not its parent, ends: a thread waits on it (Linux's pidfd), one per lead."""
+    if lead in _watched or not hasattr(os, "pidfd_open"):
+        return
+    _watched.add(lead)
+    try:
+        pidfd = os.pidfd_open(lead)
+    except ProcessLookupError:
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
+    threading.Thread(target=_signal_when_ended, args=(pidfd,), daemon=True).start()
+
+
+_watched: set[int] = set()  # the leads this process already waits on
+
+
+def _signal_when_ended(pidfd: int) -> None:
+    select.select([pidfd], [], [])  # readable once the process has ended
+    os.kill(os.getpid(), signal.SIGTERM)
 
 
 def alive(pid: int) -> bool:
