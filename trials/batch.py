@@ -5,19 +5,21 @@
     RUNDIR/trials/<id>.mcap|.rrd   the logs (the .rrd if the spec's ``recordings``), under their final
                                    names only when complete
 
-A run owns its directory while it runs (``RunLock``): a second run into it is refused, a lock left
-by a dead run is taken over. Resuming: a trial counts as done when its index row says ok or
-diverged and its log still reads to its summary (a truncated copy is not done); an ``error`` row is
-run again (the software may have been fixed); a trial without a row whose complete log holds its
-parameters is entered from the log's ``outcome`` record (an index that could not be written, or
-was moved away, loses no trial). An index that does not read is refused unless ``force``, which
-deletes it. A different spec in an existing RUNDIR is refused
+A run owns its directory while it runs (``RunLock``, held by the lead and its pool workers): a
+second run into it is refused, a lock left by a run none of whose processes is alive is taken
+over. Resuming: a trial counts as done when its index row says ok or diverged and its log still
+reads to its summary (a truncated copy is not done); an ``error`` row is run again (the software
+may have been fixed); a trial without a row whose complete log holds its parameters is entered
+from the log's ``outcome`` record (an index that could not be written, or was moved away, loses no
+trial). An index that does not read is refused unless ``force``, which deletes it. A different
+spec in an existing RUNDIR is refused
 unless ``force``, which removes the previous spec's trials. A resumed run keeps the ``recordings``
 setting it started with (RUNDIR/spec.toml): a ``recordings`` argument that contradicts it is refused.
 The index is rewritten atomically after every trial, so a killed batch loses at most the trials in
 flight. On Ctrl-C the workers are killed at once, the partial files they leave are removed, and any
 complete log that finished in the meantime is entered in the index from its own ``outcome`` record:
-every final-named log is in the index, and nothing partial carries a final name.
+every final-named log is in the index, and nothing partial carries a final name. However else the
+lead ends, its workers and Ray tasks end with it and remove their own partial files (``trials.pool``).
 """
 
 from __future__ import annotations
@@ -28,17 +30,16 @@ import shutil
 import signal
 import socket
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from contract.files import INDEX, MCAP_SUFFIX, METRICS, PARTIAL_SUFFIX, REPORT, RRD_SUFFIX, SPEC, TRIALS
+from contract.files import INDEX, METRICS, PARTIAL_SUFFIX, REPORT, SPEC, TRIALS
 
 from . import pool
 from .errors import BadInput
 from .params import TrialParams
-from .rundir import (CorruptIndex, RunLock, log_outcome, read_index, trial_is_complete, trial_paths,
+from .rundir import (CorruptIndex, RunLock, log_outcome, read_index, trial_is_complete, trial_of, trial_paths,
                      write_atomically, write_index)
 from .spec import Spec, SpecError, parse
 
@@ -90,8 +91,8 @@ def _remove_trial_files(rundir: Path, keep: set[str]) -> int:
     """Delete the logs of trials not in ``keep``; returns how many trials had files."""
     removed = set()
     for path in (rundir / TRIALS).iterdir():
-        trial_id = path.name.split(".", 1)[0]
-        if trial_id not in keep and path.suffix in (MCAP_SUFFIX, RRD_SUFFIX, PARTIAL_SUFFIX):
+        trial_id = trial_of(path)
+        if trial_id is not None and trial_id not in keep:
             path.unlink(missing_ok=True)
             removed.add(trial_id)
     return len(removed)
@@ -167,10 +168,22 @@ def _enter_logged(rundir: Path, trials: list[TrialParams], rows: dict[str, dict]
 
 
 def _run_one(params: TrialParams, rundir: str, recording: bool, spawn: str | None) -> dict:
+    """One trial in a pool worker or a Ray task: it ends with its parent (the fork server; the
+    raylet), removing its partial files, and leaves Ctrl-C to the lead."""
     from .runner import run_trial  # in a worker: already imported by the fork server
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides about Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    pool.end_with_parent()
     return run_trial(params, Path(rundir), recording=recording, spawn=spawn)
+
+
+def _run_ray_task(lead: tuple[int, str], params: TrialParams, rundir: str, recording: bool,
+                  spawn: str | None) -> dict:
+    """One trial in a Ray task, which on the lead's machine also ends with the lead: its parent, the
+    raylet, outlives a killed lead by seconds."""
+    if lead[1] == socket.gethostname():
+        pool.end_with(lead[0])
+    return _run_one(params, rundir, recording, spawn)
 
 
 def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor: str = "local",
@@ -213,7 +226,7 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
         try:
             if todo:
                 runner = _run_ray if executor == "ray" else _run_local
-                runner(todo, rundir, workers or os.cpu_count() or 1, address, recording, spawn, record)
+                runner(todo, rundir, workers or os.cpu_count() or 1, address, recording, spawn, record, lock)
         finally:
             # an index with nothing new is left as it is (a run with every trial done writes nothing)
             if _reconcile(rundir, by_id, rows) or written or removed:
@@ -239,7 +252,7 @@ def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict
     many it entered."""
     entered = 0
     for path in (rundir / TRIALS).glob(f"*{PARTIAL_SUFFIX}"):
-        if path.name.split(".", 1)[0] in by_id:
+        if trial_of(path) in by_id:
             path.unlink(missing_ok=True)
     for trial_id, params in by_id.items():
         if trial_id in rows:
@@ -255,30 +268,15 @@ def _reconcile(rundir: Path, by_id: dict[str, TrialParams], rows: dict[str, dict
     return entered
 
 
-def _run_local(todo, rundir, workers, address, recording, spawn, record) -> None:
+def _run_local(todo, rundir, workers, address, recording, spawn, record, lock) -> None:
     if workers == 1:
         from .runner import run_trial
 
         for params in todo:
             record(run_trial(params, rundir, recording=recording, spawn=spawn))
         return
-    executor = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=pool.context())
-    try:
-        pending = {executor.submit(_run_one, params, str(rundir), recording, spawn) for params in todo}
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                record(future.result())
-    except BaseException:
-        # the processes first: shutdown() forgets them
-        processes = list((getattr(executor, "_processes", None) or {}).values())
-        for process in processes:
-            process.kill()
-        executor.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            process.join(timeout=2.0)
-        raise
-    executor.shutdown()
+    pool.run(_run_one, [(params, str(rundir), recording, spawn) for params in todo], workers, record,
+             hold_fd=lock.fd)
 
 
 def _check_ray_address(address: str) -> None:
@@ -295,7 +293,7 @@ def _check_ray_address(address: str) -> None:
         raise BadInput(f"--address {address}: no Ray cluster answers there ({reason})") from None
 
 
-def _run_ray(todo, rundir, workers, address, recording, spawn, record) -> None:
+def _run_ray(todo, rundir, workers, address, recording, spawn, record, lock) -> None:
     try:
         import ray
     except ImportError:
@@ -311,10 +309,11 @@ def _run_ray(todo, rundir, workers, address, recording, spawn, record) -> None:
             first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise BadInput(f"--executor ray{f' --address {address}' if address else ''}: Ray did not start "
                            f"({first})") from None
-    remote = ray.remote(_run_one)
+    remote = ray.remote(_run_ray_task)
+    lead = (os.getpid(), socket.gethostname())
     refs = []
     try:
-        refs = [remote.remote(params, str(rundir), recording, spawn) for params in todo]
+        refs = [remote.remote(lead, params, str(rundir), recording, spawn) for params in todo]
         while refs:
             ready, refs = ray.wait(refs, num_returns=1)
             record(ray.get(ready[0]))
