@@ -297,7 +297,9 @@ def closed_loop(loop: Loop, points, env: Environment) -> np.ndarray:
     eye = np.eye(total)
     for name, size in sizes.items():
         state[name], at = eye[at:at + size], at + size
-    a_s, alpha = lowpass_gain(loop.sensor_lowpass_hz, dt), lowpass_gain(loop.gains.force_cutoff_hz, dt)
+    # a law that reads no force (eqs. 6, 7) has no filter: its state passes the reading through unread
+    cutoff_hz = getattr(loop.gains, "force_cutoff_hz", None)
+    a_s, alpha = lowpass_gain(loop.sensor_lowpass_hz, dt), 1.0 if cutoff_hz is None else lowpass_gain(cutoff_hz, dt)
     s = state["s"] + a_s * (state["m"] - state["s"])  # the JR3's low-pass of the tick-mean wrench
     line = state["delay"]
     y = line[-3:] if d else s

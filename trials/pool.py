@@ -26,6 +26,7 @@ import atexit
 import ctypes
 import multiprocessing.forkserver
 import os
+import pickle
 import select
 import signal
 import sys
@@ -138,6 +139,25 @@ def alive(pid: int) -> bool:
     return True
 
 
+class Failed:
+    """A job's exception, sent back to the lead to raise there: a worker that died of it would print
+    its own traceback, and the lead would learn only that a worker ended."""
+
+    def __init__(self, error: Exception) -> None:
+        try:
+            pickle.dumps(error)
+            self.error = error
+        except Exception:  # noqa: BLE001 - an exception that does not pickle is sent as its text
+            self.error = RuntimeError(f"{type(error).__name__}: {error}")
+
+
+def _call(target, job):
+    try:
+        return target(*job)
+    except Exception as error:  # noqa: BLE001 - raised again in the lead
+        return Failed(error)
+
+
 def _serve(channel, lead: int, target) -> None:
     """A worker: ``target(*job)`` for each job the lead sends, until it sends None or is gone."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the lead decides about Ctrl-C
@@ -147,7 +167,7 @@ def _serve(channel, lead: int, target) -> None:
     try:
         held = reduction.recv_handle(channel)  # noqa: F841 - held open while this worker lives
         while (job := channel.recv()) is not None:
-            channel.send(target(*job))
+            channel.send(_call(target, job))
     except EOFError:  # the lead is gone
         return
 
@@ -181,6 +201,8 @@ def run(target, jobs, workers: int, on_result, *, hold_fd: int) -> None:
                     process.join(1.0)
                     raise RuntimeError(f"a pool worker (pid {process.pid}) ended with exit code "
                                        f"{process.exitcode} before returning its result") from None
+                if isinstance(value, Failed):
+                    raise value.error
                 on_result(value)
                 if pending:
                     channel.send(pending.popleft())

@@ -196,7 +196,10 @@ class TrialRecorder:
         self._mcap = self._rerun = None
         for path in (self.mcap_path, self.rrd_path):
             if path is not None:
-                partial_path(path).unlink(missing_ok=True)
+                try:
+                    partial_path(path).unlink(missing_ok=True)
+                except OSError:  # a directory that became unwritable: the error that aborted us is the news
+                    pass
 
     def __enter__(self) -> TrialRecorder:
         return self
