@@ -18,16 +18,9 @@ from forcelab.cli import main
 from trials.rundir import RunLock
 from trials.spec import PRESETS, load, parse
 
-SHORT = """
-[defaults]
-scene = "plate"
-approach_mm = 5.0
-press_mm = 2.0
-hold_s = 0.05
-[[grid]]
-controller = ["impedance_inner"]
-tilt_deg = [1.0, 2.0]
-"""
+from specs import plate_spec
+
+SHORT = plate_spec()
 GRID = '[[grid]]\ncontroller = ["impedance_inner"]\n'
 SPECS = {
     "non_utf8.toml": b'name = "caf\xe9"\n' + GRID.encode(),

@@ -21,17 +21,8 @@ from mcap.reader import make_reader
 
 from trials.rundir import read_index, trial_is_complete, trial_of, trial_paths
 
-# dots in the ids (tilts of 1.5 deg): the partial files' names must not be cut at the first one
-PLATE = """
-[defaults]
-scene = "plate"
-approach_mm = 5.0
-press_mm = 2.0
-hold_s = {hold}
-[[grid]]
-controller = ["impedance_inner", "hybrid_impedance"]
-tilt_deg = [1.5, 2.5]
-"""
+from specs import plate_spec
+
 INTERRUPTED = "forcelab run: interrupted; completed trials are kept, run again to resume"
 # The lead's work after Ctrl-C (kill and reap the workers, reconcile, rewrite the index, exit) is
 # ~0.05 s of CPU; on 2 cores shared with 4 busy loops and 2 workers it gets about a third of one,
@@ -53,7 +44,7 @@ FORCELAB = [sys.executable, "-c", "import sys; from forcelab.cli import main; sy
 
 def _write_spec(tmp_path: Path, hold: float) -> Path:
     spec = tmp_path / "spec.toml"
-    spec.write_text(PLATE.format(hold=hold))
+    spec.write_text(plate_spec((1.5, 2.5), hold, ("impedance_inner", "hybrid_impedance")))  # dots in the ids
     return spec
 
 

@@ -24,21 +24,13 @@ from trials.rundir import read_index, trial_is_complete, trial_paths, write_inde
 from trials.spec import parse
 from forcelab.viewer import _listening
 
-PLATE = """
-[defaults]
-scene = "plate"
-approach_mm = 5.0
-press_mm = 2.0
-hold_s = {hold}
-[[grid]]
-controller = ["impedance_inner", "hybrid_impedance"]
-tilt_deg = {tilts}
-"""
+import specs
+
 INTERRUPT_EXIT_S = 5.0  # the bound tested; measured here ~0.4 s (was 22-33 s)
 
 
 def plate_spec(tilts=(1.0, 3.0), hold=0.1) -> str:
-    return PLATE.format(hold=hold, tilts=list(tilts))
+    return specs.plate_spec(tilts, hold, controllers=("impedance_inner", "hybrid_impedance"))
 
 
 def cli(*args: str) -> list[str]:

@@ -22,20 +22,9 @@ from trials.params import TrialParams
 from trials.rundir import read_index, trial_is_complete, trial_paths, write_index
 from trials.spec import parse
 
-PLATE = """
-[defaults]
-scene = "plate"
-approach_mm = 5.0
-press_mm = 2.0
-hold_s = 0.05
-[[grid]]
-controller = ["impedance_inner"]
-tilt_deg = {tilts}
-"""
+from specs import plate_spec
 
 
-def plate_spec(tilts=(1.0, 2.0)) -> str:
-    return PLATE.format(tilts=list(tilts))
 
 
 def cli(*args: str) -> list[str]:
