@@ -25,6 +25,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .gains import force_cutoff_hz
 from .model import ArmModel, Dynamics, dynamics_lists
 from .signals import Command, ForceFilter, Reference, Sensed, contact_wrench_from_sensor
 
@@ -166,7 +167,7 @@ class Controller:
             raise ValueError(f"controller dt must be > 0, got {dt!r}")
         self.model, self.gains, self.task, self.dt = model, gains, task, dt
         # a law that reads no force has no filter gain: its F_e is the reading's, unfiltered
-        cutoff_hz = getattr(gains, "force_cutoff_hz", None)
+        cutoff_hz = force_cutoff_hz(gains)
         self.force_filter = None if cutoff_hz is None else ForceFilter(cutoff_hz, dt)
         self._tau_max = list(model.tau_max_nm)
         self._range = None if task.sensor_range is None else list(task.sensor_range)

@@ -95,6 +95,11 @@ class ForceFilterGains(Gains):
     force_cutoff_hz: float = divisor(LEGACY_CUTOFF_HZ)  # each law's class sets its own, by the rule above
 
 
+def force_cutoff_hz(gains) -> float | None:
+    """The law's force-filter cut-off, or None for a law that reads no force (eqs. 6, 7)."""
+    return gains.force_cutoff_hz if isinstance(gains, ForceFilterGains) else None
+
+
 @dataclass(frozen=True)
 class JointPDGains(Gains):
     """eq. 6: Kp (N m/rad), Kv (N m s/rad), critically damped on diag M at the peg pose."""

@@ -39,7 +39,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from .base import Task, per_axis
-from .gains import HybridImpedanceGains, ImpedanceInnerGains, critical
+from .gains import HybridImpedanceGains, ImpedanceInnerGains, critical, force_cutoff_hz
 from .model import ArmModel, jacobian, mass_matrix
 
 DRIFT_TOLERANCE = 1e-9  # |z - 1| below this: a free direction, not a mode (see the module docstring)
@@ -298,7 +298,7 @@ def closed_loop(loop: Loop, points, env: Environment) -> np.ndarray:
     for name, size in sizes.items():
         state[name], at = eye[at:at + size], at + size
     # a law that reads no force (eqs. 6, 7) has no filter: its state passes the reading through unread
-    cutoff_hz = getattr(loop.gains, "force_cutoff_hz", None)
+    cutoff_hz = force_cutoff_hz(loop.gains)
     a_s, alpha = lowpass_gain(loop.sensor_lowpass_hz, dt), 1.0 if cutoff_hz is None else lowpass_gain(cutoff_hz, dt)
     s = state["s"] + a_s * (state["m"] - state["s"])  # the JR3's low-pass of the tick-mean wrench
     line = state["delay"]
