@@ -39,6 +39,7 @@ import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import partial
+from itertools import chain, repeat
 from pathlib import Path
 from typing import IO, Any
 
@@ -242,7 +243,7 @@ def _decode_rows(topic: str, payloads: list[bytes], problems: list[str]
     """JSON objects of a topic, and a mask of the messages that decoded to an object."""
     try:
         rows = orjson.loads(b"[" + b",".join(payloads) + b"]")
-        if all(isinstance(r, dict) for r in rows):
+        if set(map(type, rows)) <= {dict}:
             return rows, np.ones(len(rows), dtype=bool)
     except orjson.JSONDecodeError:
         pass
@@ -267,12 +268,15 @@ def _columns(topic: str, name: str, values: list[Any], problems: list[str]) -> l
         return []
     if isinstance(sample, list):
         k = len(sample)
-        if all(isinstance(v, list) and len(v) == k for v in values):
-            parts = list(zip(*values)) if k else []
-        else:
-            problems.append(f"topic {topic}: field {name} is not a list of {k} in every message")
-            parts = [[v[j] if isinstance(v, list) and len(v) > j else None for v in values]
-                     for j in range(k)]
+        if set(map(type, values)) == {list} and set(map(len, values)) == {k}:
+            # one Series of every message's k values end to end, cut into k columns: a Python
+            # loop over the messages would cost ~10x more
+            flat = pl.Series(name, list(chain.from_iterable(values)), dtype=_dtype(sample[0] if k else 0.0),
+                             strict=False)
+            return [flat.gather_every(k, j).alias(f"{name}{j}") for j in range(k)]
+        problems.append(f"topic {topic}: field {name} is not a list of {k} in every message")
+        parts = [[v[j] if isinstance(v, list) and len(v) > j else None for v in values]
+                 for j in range(k)]
         first = next((v[0] for v in values if isinstance(v, list) and v), None)
         return [pl.Series(f"{name}{j}", part, dtype=_dtype(first), strict=False)
                 for j, part in enumerate(parts)]
@@ -295,7 +299,7 @@ def _frame(topic: str, times: list[int], payloads: list[bytes], problems: list[s
     names += [key for key in rows[0] if key not in names]
     columns = [pl.Series("t", t_ns / 1e9, dtype=pl.Float64)]
     for name in names:
-        columns += _columns(topic, name, [r.get(name) for r in rows], problems)
+        columns += _columns(topic, name, list(map(dict.get, rows, repeat(name))), problems)
     frame = pl.DataFrame(columns)
     if t_ns.size > 1 and np.any(np.diff(t_ns) < 0):
         frame = frame.sort("t", maintain_order=True)

@@ -37,7 +37,7 @@ class Trial:
     problems: list[str] = field(default_factory=list)
     outcome: dict[str, Any] | None = None  # the log's own record of how the trial ended
     stability: dict[str, Any] | None = None  # the log's ``stability`` record: the predicted margin and mode
-    _memo: dict[str, Any] = field(default_factory=dict, repr=False)
+    _memo: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     # metadata and parameters
     def meta(self, *keys: str) -> Any:
@@ -54,10 +54,16 @@ class Trial:
             raise Unavailable("metadata record 'trial' missing")
         if isinstance(record, records.RecordError):
             raise Unavailable(str(record))
-        try:
-            value: Any = records.checked_section(record, keys[0])
-        except records.RecordError as error:
-            raise Unavailable(str(error)) from None
+        section = self._memo.get(("section", keys[0]))
+        if section is None:  # checked once per trial: a schema check costs more than most metrics
+            try:
+                section = records.checked_section(record, keys[0])
+            except records.RecordError as error:
+                section = error
+            self._memo[("section", keys[0])] = section
+        if isinstance(section, records.RecordError):
+            raise Unavailable(str(section))
+        value: Any = section
         for i, key in enumerate(keys[1:], start=2):
             if not isinstance(value, dict) or value.get(key) is None:
                 raise Unavailable(f"metadata {'.'.join(keys[:i])} missing")
