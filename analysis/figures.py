@@ -29,6 +29,7 @@ from matplotlib.ticker import MaxNLocator
 from PIL import Image
 
 from contract import records
+from contract.files import write_atomically
 from contract.vocabulary import CONTROLLER_IDS, JR3_RANGE
 
 from .claims import PAPER_IMPEDANCE
@@ -60,8 +61,15 @@ def _recorded(log: TrialLog, section: str, key: str):
 def _save(fig: Figure, path: Path) -> Path:
     """Render with Agg (headless: no pyplot, no window, no global backend change)."""
     FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=DPI)
+    write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
     return path
+
+
+def remove_unfinished(out: Path) -> None:
+    """The temporary files of figures whose writer was killed (``write_atomically``'s own cleanup
+    runs only in a process that unwinds)."""
+    for tmp in out.glob(".fig_*.png.*.tmp"):
+        tmp.unlink(missing_ok=True)
 
 
 # --- one trial: the paper's Figs. 1-5 --------------------------------------------------------------
@@ -309,8 +317,9 @@ def trial_figure(log: TrialLog, row: dict[str, Any], path: Path, title: str, key
     panels = _PANELS[scene]
     panels.draw(log, row, title)
     # zlib level 1: encoding takes half the time of the default 6, the file grows ~6 %
-    panels.fig.savefig(path, dpi=DPI, metadata={FIGURE_KEY: key} if key else None,
-                       pil_kwargs={"compress_level": 1})
+    write_atomically(path, lambda tmp: panels.fig.savefig(tmp, dpi=DPI, format="png",
+                                                          metadata={FIGURE_KEY: key} if key else None,
+                                                          pil_kwargs={"compress_level": 1}))
     return path
 
 

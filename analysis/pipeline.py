@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,6 @@ from .metrics import SCHEMA, TOPICS, evaluate
 from .registry import METRICS
 from .trial import Trial
 
-PARALLEL_MIN_LOGS = 8
 PARTIAL_SUFFIX = MCAP_SUFFIX + _PARTIAL  # a log still being written, or killed
 HASHED_FILES = ("registry.py", "trial.py", "metrics.py", "pipeline.py", "logs.py")  # what a row depends on
 
@@ -166,42 +164,21 @@ def frame_of(rows: list[dict[str, Any]]) -> pl.DataFrame:
     return pl.DataFrame(columns, schema=SCHEMA)
 
 
-def map_jobs(fn: Callable[..., Any], jobs: list[tuple], workers: int | None = None) -> list[Any]:
-    """``[fn(*job) for job in jobs]``, in spawned processes when that pays: with more than one
-    worker (default: the CPU count) and at least ``PARALLEL_MIN_LOGS`` jobs (a worker's start-up,
-    ~0.5 s, costs more than a few jobs). Falls back to this process if the pool cannot start (a
-    ``__main__`` read from stdin cannot be re-imported by spawn)."""
-    n_workers = min(max(1, workers or os.cpu_count() or 1), len(jobs))
-    if n_workers > 1 and len(jobs) >= PARALLEL_MIN_LOGS:
-        results = _in_pool(fn, jobs, n_workers)
-        if results is not None:
-            return results
+#: How the per-trial jobs of a report are spread: ``mapper(fn, jobs)`` is ``[fn(*job) for job in
+#: jobs]``, in the jobs' order. ``serial`` runs them in this process; ``forcelab report`` passes the
+#: batch's own process pool (``forcelab.cli``), which this package cannot import.
+Mapper = Callable[[Callable[..., Any], list[tuple]], list[Any]]
+
+
+def serial(fn: Callable[..., Any], jobs: list[tuple]) -> list[Any]:
     return [fn(*job) for job in jobs]
 
 
-def _in_pool(fn: Callable[..., Any], jobs: list[tuple], n_workers: int) -> list[Any] | None:
-    import multiprocessing
-    import sys
-    from concurrent.futures.process import BrokenProcessPool
-
-    main_file = getattr(sys.modules.get("__main__"), "__file__", None)
-    if main_file is not None and not os.path.exists(main_file):
-        return None  # spawn re-imports __main__ from its file: "<stdin>" cannot be
-    try:
-        with ProcessPoolExecutor(n_workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            return list(pool.map(fn, *zip(*jobs), chunksize=max(1, len(jobs) // (4 * n_workers))))
-    except (BrokenProcessPool, OSError):
-        return None
-
-
-def compute_metrics(rundir: str | Path, *, workers: int | None = None,
+def compute_metrics(rundir: str | Path, *, mapper: Mapper = serial,
                     use_cache: bool = True) -> pl.DataFrame:
     """Metrics of every trial of a run directory; writes ``RUNDIR/metrics.parquet``.
 
-    workers: processes reading logs in parallel (spawned; default: the CPU count; 1: in this
-    process). Fewer than ``PARALLEL_MIN_LOGS`` logs to read are read in this process (a worker's
-    start-up, ~0.5 s, costs more than the ~0.1 s a log takes); if the pool cannot start (e.g. a
-    ``__main__`` read from stdin cannot be re-imported by spawn), reading falls back to serial.
+    mapper: how the logs to read are spread (``Mapper``); the rows are the same either way.
     use_cache: reuse rows of an earlier metrics.parquet whose log file (name, size, mtime), index
     entry and analysis code are unchanged.
     Raises RunDirError if ``rundir`` is not a run directory.
@@ -214,7 +191,7 @@ def compute_metrics(rundir: str | Path, *, workers: int | None = None,
     keys = [_cache_key(log, row, code) for _trial, log, row in jobs]
     rows: list[dict[str, Any] | None] = [previous.get(key) for key in keys]
     todo = [i for i, row in enumerate(rows) if row is None]
-    results = map_jobs(analyse_trial, [jobs[i] for i in todo], workers)
+    results = mapper(analyse_trial, [jobs[i] for i in todo])
     for i, result in zip(todo, results):
         rows[i] = result
     for key, row in zip(keys, rows):

@@ -38,7 +38,7 @@ from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell
 from .selection import figure_trials, nominal, ordered
 from .study_report import study_blocks
 from .metrics import DESIGN_COLUMNS, MECHANISM_COLUMNS
-from .pipeline import HASHED_FILES, RunDirError, _code_hash, compute_metrics, map_jobs, scan_rundir
+from .pipeline import HASHED_FILES, Mapper, RunDirError, _code_hash, compute_metrics, scan_rundir, serial
 from .registry import METRICS
 
 PEG_TABLES = ("success", "contact_onset_s", "insertion_time_s", "peak_contact_force_n",
@@ -380,9 +380,10 @@ def _in_figure_order(rows: list[dict[str, Any]], spec: FigureScene, order: dict[
                                        order.get(r["controller"], len(order))))
 
 
-def trial_figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block]:
+def trial_figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, mapper: Mapper = serial) -> list[Block]:
     """Per scene: an index (conditions x laws) and a figure of each trial ``figure_trials`` picks,
-    drawn in worker processes (``pipeline.map_jobs``)."""
+    drawn through ``mapper``. Interrupted, it leaves no half-written figure (a worker killed while
+    writing one leaves its temporary file, removed here)."""
     chosen = figure_trials(metrics, figures.PAPER_LAWS)
     order = {c: i for i, c in enumerate(ordered(chosen["controller"].drop_nulls().unique().to_list()))}
     planned = []  # per scene: (row, number, path, title, caption)
@@ -393,7 +394,12 @@ def trial_figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[
                                 *figure_caption(f"{spec.letter}{k}", row)) for k, row in enumerate(rows, 1)]))
     jobs = [(str(rundir / "trials" / row["log_file"]), row, str(path), title)
             for _, drawn in planned for row, _, path, title, _ in drawn if row.get("log_file")]
-    problems = dict(zip((job[2] for job in jobs), map_jobs(figures.draw_trial, jobs)))
+    try:
+        drawn_problems = mapper(figures.draw_trial, jobs)
+    except BaseException:
+        figures.remove_unfinished(out)
+        raise
+    problems = dict(zip((job[2] for job in jobs), drawn_problems))
     blocks = [p(FIGURES_INTRO)]
     for spec, drawn in planned:
         blocks.append(h(3, spec.heading))
@@ -421,8 +427,8 @@ def trial_figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[
     return blocks
 
 
-def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block]:
-    blocks = trial_figure_blocks(rundir, out, metrics)
+def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, mapper: Mapper) -> list[Block]:
+    blocks = trial_figure_blocks(rundir, out, metrics, mapper)
     blocks.append(h(3, "Across conditions"))
     for draw, name, caption in (
             (figures.clearance_figure, "fig_clearance.png",
@@ -438,7 +444,7 @@ def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame) -> list[Block
 
 
 def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.DataFrame,
-                 run_problems: list[str], planned: list[str] | None = None) -> list[Block]:
+                 run_problems: list[str], planned: list[str] | None = None, mapper: Mapper = serial) -> list[Block]:
     n = metrics.height
     complete = metrics.filter(pl.col("log") == "complete").height
     diverged = metrics.filter(pl.col("status") == "diverged").height
@@ -456,7 +462,7 @@ def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.Data
     if studies.is_study(metrics.filter(pl.col("success").is_not_null())):
         blocks += [h(2, "Study: beyond the paper's conditions"), *study_blocks(out, metrics)]
     blocks += [h(2, "Stability: predicted vs measured"), *stability_blocks(metrics)]
-    blocks += [h(2, "Figures"), *_figure_blocks(rundir, out, metrics)]
+    blocks += [h(2, "Figures"), *_figure_blocks(rundir, out, metrics, mapper)]
     blocks.append(h(2, "Metrics: peg-in-hole (controllers x clearance)"))
     blocks += metric_tables(metrics, "peg")
     blocks.append(h(2, "Metrics: tilted plate (controllers x initial tilt)"))
@@ -469,11 +475,12 @@ def build_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, claims: pl.Data
 
 
 def write_report(rundir: str | Path, metrics: pl.DataFrame | None = None,
-                 planned: list[str] | None = None) -> dict[str, Any]:
+                 planned: list[str] | None = None, mapper: Mapper = serial) -> dict[str, Any]:
     """Write ``RUNDIR/report/index.html``, ``report.md`` and the figures beside them.
 
     metrics: the metrics table (default: ``RUNDIR/metrics.parquet`` if present, else computed).
     planned: the trial ids of the run's spec (None: unknown; trials never started go uncounted).
+    mapper: how the trial figures are spread (``pipeline.Mapper``); the files are the same either way.
     Returns {"html": path, "markdown": path, "figures": [paths], "claims": claims table}.
     Raises RunDirError if ``rundir`` is not a run directory.
     """
@@ -481,11 +488,11 @@ def write_report(rundir: str | Path, metrics: pl.DataFrame | None = None,
     rundir = files.rundir
     if metrics is None:
         saved = rundir / "metrics.parquet"
-        metrics = read_parquet(saved) if saved.exists() else compute_metrics(rundir)
+        metrics = read_parquet(saved) if saved.exists() else compute_metrics(rundir, mapper=mapper)
     out = rundir / "report"
     out.mkdir(exist_ok=True)
     claims = claims_table(metrics)
-    blocks = build_blocks(rundir, out, metrics, claims, files.problems, planned)
+    blocks = build_blocks(rundir, out, metrics, claims, files.problems, planned, mapper)
     html_path, md_path = out / "index.html", out / "report.md"
     _atomic_write(html_path, render_html(f"forcelab report: {rundir.name}", blocks))
     _atomic_write(md_path, render_markdown(blocks))
@@ -499,15 +506,16 @@ def _walk(blocks: Iterable[Block]) -> Iterable[Block]:
         yield from _walk(block.children)
 
 
-def main(rundir: str, planned: list[str] | None = None) -> int:
-    """``forcelab report RUNDIR``: metrics.parquet, the report, a summary. 0; 1 when trials of the
+def main(rundir: str, planned: list[str] | None = None, mapper: Mapper = serial) -> int:
+    """``forcelab report RUNDIR``: metrics.parquet, the report, a summary (the per-trial work spread
+    through ``mapper``). 0; 1 when trials of the
     index have no complete log (missing, partial or damaged: the report covers them as such) or
     trials of ``planned`` never started; 2 with
     one line on stderr when RUNDIR is missing or not a run directory (or cannot be written)."""
     started = time.perf_counter()
     try:
-        metrics = compute_metrics(rundir)
-        written = write_report(rundir, metrics, planned)
+        metrics = compute_metrics(rundir, mapper=mapper)
+        written = write_report(rundir, metrics, planned, mapper)
     except RunDirError as error:
         print(f"forcelab report: {error}", file=sys.stderr)
         return 2

@@ -3,7 +3,7 @@
     forcelab run [SPEC] --out RUNDIR [--workers N] [--executor local|ray] [--address A] [--force]
                  [--spawn [--viewer-port P]] [--scale N] [--large-grid] [--recordings | --no-recordings]
     forcelab view RUNDIR TRIAL_ID[.mcap] | LOG.mcap [--force] [--spawn [--viewer-port P]]
-    forcelab report RUNDIR
+    forcelab report RUNDIR [--workers N]
     forcelab tune CONTROLLER --out SPEC.toml [--scratch DIR] [--gains a,b] [--clearance-mm ...] [--large-grid] ...
     forcelab trial --out DIR [--controller ID] [--scene peg|plate] [--clearance-mm X] ... (any trial field)
 
@@ -155,6 +155,8 @@ def _parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="metrics and the report of a run directory")
     report.add_argument("rundir", type=_path, help="a run directory written by forcelab run")
+    report.add_argument("--workers", type=_positive_int, default=None,
+                        help="processes reading the logs and drawing the figures (default: all cores)")
 
     trial = sub.add_parser("trial", help="one trial from flags, for exploring")
     trial.add_argument("--out", required=True, type=_path, help="where its logs go (DIR/trials/<id>.mcap)")
@@ -382,10 +384,32 @@ def _stability(args) -> int:
     return EXIT_OK
 
 
+#: What the report's workers import once, in the fork server (``trials.forkserver`` first).
+REPORT_PRELOAD = ["trials.forkserver", "analysis.pipeline", "analysis.figures"]
+
+
+def pool_mapper(workers: int | None):
+    """The report's ``analysis.pipeline.Mapper`` on the batch's process pool (``trials.pool``):
+    ``workers`` processes (default: all cores); a single job, or a single worker, runs here."""
+    from trials import pool
+
+    def mapper(fn, jobs: list[tuple]) -> list:
+        n = min(workers or os.cpu_count() or 1, len(jobs))
+        if n <= 1:
+            return [fn(*job) for job in jobs]
+        return pool.map_in_order(fn, jobs, n, preload=REPORT_PRELOAD)
+
+    return mapper
+
+
 def _report(args) -> int:
+    if (args.workers or os.cpu_count() or 1) > 1:
+        from trials import pool
+
+        pool.start_early(REPORT_PRELOAD)  # its imports overlap ours
     from analysis.report import main as report_main
 
-    return report_main(str(args.rundir), planned=_planned(args.rundir))
+    return report_main(str(args.rundir), planned=_planned(args.rundir), mapper=pool_mapper(args.workers))
 
 
 def _interrupted(error: BaseException | None) -> bool:
@@ -445,7 +469,9 @@ def _main(argv: list[str] | None) -> int:
             raise
     except KeyboardInterrupt:
         pass
-    print(f"forcelab {args.command}: interrupted; completed trials are kept, run again to resume", file=sys.stderr)
+    kept = ("nothing half-written is left; metrics.parquet and the report pages are the earlier ones" if args.command == "report"
+            else "completed trials are kept, run again to resume")
+    print(f"forcelab {args.command}: interrupted; {kept}", file=sys.stderr)
     return EXIT_INTERRUPTED
 
 

@@ -146,7 +146,7 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
         spec = parse(spec_text(problem, gains, rundir.name), rundir.name)
         # read for their metrics only: no recordings (forcelab view derives one from a kept log)
         run_batch(spec, rundir, workers=min(workers or 2, n_trials), force=True, recordings=False)
-        value = objective(compute_metrics(rundir, workers=1).to_dicts(), problem.time_limit_s)
+        value = objective(compute_metrics(rundir).to_dicts(), problem.time_limit_s)
         cache[key] = value
         history.append((list(key), value))
         if log is not None:

@@ -43,7 +43,7 @@ def test_tune_tiny_problem(tmp_path):
     for gains, reported in ((first.gains, first.objective), ({}, first.default_objective)):
         rundir = tmp_path / f"check-{len(gains)}"
         run_batch(parse(spec_text(TINY, gains), "check"), rundir, workers=1)
-        assert objective(compute_metrics(rundir, workers=1).to_dicts(), TINY.time_limit_s) == reported
+        assert objective(compute_metrics(rundir).to_dicts(), TINY.time_limit_s) == reported
     assert first.objective == min(value for _, value in first.history)
     second = tune(TINY, tmp_path / "b", popsize=1, maxiter=1, seed=3)
     assert second.gains == first.gains and second.objective == first.objective

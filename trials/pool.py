@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import functools
 import multiprocessing.forkserver
 import os
 import pickle
@@ -35,25 +36,28 @@ from collections import deque
 from multiprocessing import connection, get_context, reduction, resource_tracker
 from multiprocessing.context import BaseContext
 
-PRELOAD = ["trials.forkserver", "trials.runner"]
+PRELOAD = ["trials.forkserver", "trials.runner"]  # a batch's workers: the trial runner
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 LEAD_PID_ENV = "FORCELAB_LEAD_PID"  # the fork server's parent, as the fork server finds it in its environment
 
 
-def context() -> BaseContext:
-    """The multiprocessing context the local process pool runs in."""
+def context(preload: list[str] = PRELOAD) -> BaseContext:
+    """The multiprocessing context the local process pool runs in. ``preload``: what the fork
+    server imports once for all its workers (``trials.forkserver`` first), taken from the first
+    call that starts the server: one server serves a process."""
     forkserver = get_context("forkserver")
-    forkserver.set_forkserver_preload(PRELOAD)
+    if getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None) is None:
+        forkserver.set_forkserver_preload(preload)
     return forkserver
 
 
-def start_early() -> None:
+def start_early(preload: list[str] = PRELOAD) -> None:
     """Start the fork server now; it imports ``PRELOAD`` while the caller goes on. Ctrl-C is blocked
     while it is spawned (the server inherits the mask and ignores the signal before unblocking it)
     and deferred here until the server's pid is known, to be killed at this process's exit. The
     server is told this process's pid, to end at once if this process died before the server armed
     its parent-death signal."""
-    context()
+    context(preload)
     if getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None) is None:
         atexit.register(_kill_forkserver)
     resource_tracker.ensure_running()  # first: it unblocks Ctrl-C once it has spawned its own process
@@ -158,38 +162,42 @@ def _call(target, job):
         return Failed(error)
 
 
-def _serve(channel, lead: int, target) -> None:
-    """A worker: ``target(*job)`` for each job the lead sends, until it sends None or is gone."""
+def _serve(channel, lead: int, target, holds: bool) -> None:
+    """A worker: ``target(*job)`` for each job the lead sends, until it sends None or is gone.
+    ``holds``: the lead first sends a file to hold open while this worker lives."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the lead decides about Ctrl-C
     end_with_parent()
     if not alive(lead):  # the lead died before the parent-death signal was armed
         return
     try:
-        held = reduction.recv_handle(channel)  # noqa: F841 - held open while this worker lives
+        held = reduction.recv_handle(channel) if holds else None  # noqa: F841 - held open while this worker lives
         while (job := channel.recv()) is not None:
             channel.send(_call(target, job))
     except EOFError:  # the lead is gone
         return
 
 
-def run(target, jobs, workers: int, on_result, *, hold_fd: int) -> None:
+def run(target, jobs, workers: int, on_result, *, hold_fd: int | None,
+        preload: list[str] = PRELOAD) -> None:
     """``target(*job)`` for every job, on ``workers`` processes; ``on_result(value)`` here, as each
     returns. ``hold_fd``: an open file every worker holds while it lives (the run directory's lock,
-    whose ``flock`` then outlives the lead as long as any worker does)."""
-    start_early()
+    whose ``flock`` then outlives the lead as long as any worker does), or None. ``preload``: see
+    ``context``."""
+    start_early(preload)
     pending = deque(jobs)
     lead = os.getpid()
-    ctx = context()
+    ctx = context(preload)
     processes = []
     busy = {}  # the lead's end of each working worker's pipe -> its process
     try:
         for _ in range(min(workers, len(pending))):
             mine, theirs = ctx.Pipe()
-            process = ctx.Process(target=_serve, args=(theirs, lead, target), daemon=True)
+            process = ctx.Process(target=_serve, args=(theirs, lead, target, hold_fd is not None), daemon=True)
             process.start()
             processes.append(process)
             theirs.close()
-            reduction.send_handle(mine, hold_fd, process.pid)
+            if hold_fd is not None:
+                reduction.send_handle(mine, hold_fd, process.pid)
             mine.send(pending.popleft())
             busy[mine] = process
         while busy:
@@ -216,3 +224,20 @@ def run(target, jobs, workers: int, on_result, *, hold_fd: int) -> None:
     finally:
         for process in processes:
             process.join()
+
+
+def _numbered(target, number: int, *job):
+    return number, target(*job)
+
+
+def map_in_order(target, jobs: list[tuple], workers: int, *, preload: list[str] = PRELOAD) -> list:
+    """``[target(*job) for job in jobs]`` on ``workers`` processes of this pool (``run``), in the
+    jobs' order. Ctrl-C or a job's exception kills the workers before it propagates."""
+    results: list = [None] * len(jobs)
+
+    def keep(value) -> None:
+        results[value[0]] = value[1]
+
+    run(functools.partial(_numbered, target), [(i, *job) for i, job in enumerate(jobs)], workers, keep,
+        hold_fd=None, preload=preload)
+    return results
