@@ -15,8 +15,10 @@ trial). An index that does not read is refused unless ``force``, which deletes i
 spec in an existing RUNDIR is refused
 unless ``force``, which removes the previous spec's trials. A resumed run keeps the ``recordings``
 setting it started with (RUNDIR/spec.toml): a ``recordings`` argument that contradicts it is refused.
-The index is rewritten atomically after every trial, so a killed batch loses at most the trials in
-flight. On Ctrl-C the workers are killed at once, the partial files they leave are removed, and any
+The index is replaced atomically as trials end, at a pace that keeps it to ``INDEX_SHARE`` of the
+run (a write costs in proportion to the rows: one after every trial is quadratic in the trials),
+and when the batch ends; a killed batch's index lacks the trials since its last write, which the next
+run enters from their logs. On Ctrl-C the workers are killed at once, the partial files they leave are removed, and any
 complete log that finished in the meantime is entered in the index from its own ``outcome`` record:
 every final-named log is in the index, and nothing partial carries a final name. However else the
 lead ends, its workers and Ray tasks end with it and remove their own partial files (``trials.pool``).
@@ -45,6 +47,10 @@ from .spec import Spec, SpecError, parse
 
 EXECUTORS = ("local", "ray")
 RAY_CONNECT_TIMEOUT_S = 5.0
+#: At most this share of the lead's time goes to rewriting the index: after a write that took c
+#: seconds the next waits c / INDEX_SHARE. The lead does nothing else meanwhile (workers wait for
+#: their next trial), so 5 % of it is the most a run lets the index cost.
+INDEX_SHARE = 0.05
 
 
 @dataclass
@@ -209,13 +215,17 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
         by_id = {t.trial_id: t for t in todo}
         started = time.perf_counter()
         written: list[str] = []  # trials entered in the index by this run
+        index_due = [0.0]  # the perf_counter time before which the index is not rewritten
         if on_start is not None:
             on_start(summary)
 
         def record(result: dict) -> None:
             rows[result["trial_id"]] = index_row(by_id[result["trial_id"]], result)
-            write_index(rundir, rows)
             written.append(result["trial_id"])
+            now = time.perf_counter()
+            if now >= index_due[0]:
+                write_index(rundir, rows)
+                index_due[0] = now + (time.perf_counter() - now) / INDEX_SHARE
             status = result["status"]
             setattr(summary, status, getattr(summary, status) + 1)
             if status != "ok":
@@ -228,7 +238,8 @@ def run_batch(spec: Spec, rundir: Path, *, workers: int | None = None, executor:
                 runner = _run_ray if executor == "ray" else _run_local
                 runner(todo, rundir, workers or os.cpu_count() or 1, address, recording, spawn, record, lock)
         finally:
-            # an index with nothing new is left as it is (a run with every trial done writes nothing)
+            # the trials since the last write; an index with nothing new is left as it is (a run with
+            # every trial done writes nothing)
             if _reconcile(rundir, by_id, rows) or written or removed:
                 write_index(rundir, rows)
         summary.wall_s = time.perf_counter() - started

@@ -27,6 +27,7 @@ import itertools
 import math
 import tomllib
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -64,7 +65,11 @@ class Spec:
         """The trials in deterministic order: grids in order, axes varied last-fastest. A trial an
         earlier grid already names (the same parameters but for the label: a one-at-a-time sweep's
         nominal point, which every sweep includes) is one experiment, run once under the first
-        grid's label."""
+        grid's label. Expanded once per spec (it is immutable)."""
+        return list(self._expanded)
+
+    @cached_property
+    def _expanded(self) -> tuple[TrialParams, ...]:
         trials, seen, experiments = [], {}, set()
         for grid in self.grids:
             axes = list(grid)
@@ -86,7 +91,7 @@ class Spec:
                     raise SpecError(f"spec: two trials share the id {params.trial_id!r}; vary a field that names it")
                 seen[params.trial_id] = params
                 trials.append(params)
-        return trials
+        return tuple(trials)
 
     def grid_size(self, scale: int = 1) -> int:
         """How many trials the grids name, from their axes' lengths alone (nothing is expanded): the
@@ -115,17 +120,21 @@ class Spec:
         return self.gain_sets[gain_set].get(controller, {})
 
     def validate(self) -> list[TrialParams]:
-        """Expand and build every trial once (without running it). Building needs the simulator;
-        parsing a spec does not."""
+        """Expand and build every trial (without running it), once per spec: the command line
+        checks a spec before it touches the run directory, and the batch asks again. Building needs
+        the simulator; parsing a spec does not."""
+        return list(self._validated)
+
+    @cached_property
+    def _validated(self) -> tuple[TrialParams, ...]:
         from .tasks import build
 
-        trials = self.trials()
-        for params in trials:
+        for params in self._expanded:
             try:
                 build(params)
             except ValueError as error:
                 raise SpecError(f"spec: trial {params.trial_id}: {error}") from None
-        return trials
+        return self._expanded
 
     def scaled(self, n: int) -> "Spec":
         """The same study made n times denser in seeds: every grid's seed axis (or, for a grid
