@@ -745,3 +745,49 @@ def test_a_gain_set_that_only_sweeps_one_gain_is_no_column_of_the_gains_table():
                      + [{**r, "env_stiffness_n_per_m": 1e5} for r in tuned + sweep])
     assert [(g.name, g.headline) for g, _ in C.claims_by_group(frame, C.GAINS_AXIS)] == [
         ("gains: default", True), ("gains: tuned", False)]
+
+
+# --- the report on the batch's process pool ----------------------------------------------------------
+
+def _fresh_copy(rundir: Path, to: Path) -> Path:
+    shutil.copytree(rundir, to)  # copy2: the logs keep their mtimes, so their cache keys
+    shutil.rmtree(to / "report", ignore_errors=True)
+    (to / "metrics.parquet").unlink(missing_ok=True)
+    return to
+
+
+def test_the_report_on_the_pool_writes_what_the_serial_one_writes(rundir, tmp_path):
+    """``forcelab report --workers 2``'s path (``forcelab.cli.pool_mapper``) against this process:
+    metrics.parquet byte for byte, and the same figure files."""
+    from forcelab.cli import pool_mapper
+
+    one, two = _fresh_copy(rundir, tmp_path / "serial"), _fresh_copy(rundir, tmp_path / "pool")
+    for extra in range(6):  # enough logs for both workers to get some
+        for run in (one, two):
+            shutil.copy2(run / "trials" / "peg-a.mcap", run / "trials" / f"copy{extra}.mcap")
+    write_report(one, compute_metrics(one, use_cache=False))
+    mapper = pool_mapper(2)
+    write_report(two, compute_metrics(two, mapper=mapper, use_cache=False), mapper=mapper)
+    assert (one / "metrics.parquet").read_bytes() == (two / "metrics.parquet").read_bytes()
+    figures_of = {run: sorted(p.name for p in (run / "report").glob("*.png")) for run in (one, two)}
+    assert figures_of[one] == figures_of[two] and figures_of[one]
+    for name in figures_of[one]:
+        assert (one / "report" / name).read_bytes() == (two / "report" / name).read_bytes(), name
+
+
+def test_an_interrupted_figure_pass_leaves_no_temporary_file(rundir, tmp_path):
+    """Ctrl-C while the workers draw (one killed in the middle of writing a figure): its temporary
+    file is removed, the earlier figure is kept as it was, and the interrupt goes on."""
+    run = _fresh_copy(rundir, tmp_path / "run")
+    write_report(run, compute_metrics(run))
+    figure = run / "report" / "fig_peg-a.png"
+    before = figure.read_bytes()
+
+    def killed_while_writing(fn, jobs):
+        (run / "report" / ".fig_peg-a.png.x1y2.tmp").write_bytes(b"half a PNG")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_report(run, compute_metrics(run), mapper=killed_while_writing)
+    assert sorted(p.name for p in (run / "report").iterdir() if p.name.startswith(".")) == []
+    assert figure.read_bytes() == before

@@ -331,3 +331,29 @@ def test_a_run_with_every_trial_done_rewrites_nothing(tmp_path):
     assert (summary.skipped, summary.ok) == (2, 0)
     after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     assert after == before
+
+
+def test_ctrl_c_stops_a_report_on_the_pool_and_leaves_nothing_partial(tmp_path):
+    """SIGINT to ``forcelab report --workers 2``'s process group while its workers read logs:
+    exit 130 at once, no process of it left, no metrics.parquet (it had none), nothing partial."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(specs.plate_spec(tilts=(1.0,), hold=0.05))
+    out = tmp_path / "run"
+    assert main(["run", str(spec), "--out", str(out), "--workers", "1"]) == 0
+    log = next((out / "trials").glob("*.mcap"))
+    for k in range(150):  # logs no index row names: each analysed, enough to keep two workers busy
+        os.link(log, out / "trials" / f"copy-{k}.mcap")
+    process = subprocess.Popen(cli("report", str(out), "--workers", "2"), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    me = psutil.Process(process.pid)
+    wait_for(lambda: len([p for p in me.children(recursive=True) if p.ppid() != process.pid]) >= 2, 120,
+             "the report's workers")
+    family = me.children(recursive=True)
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "forcelab report: interrupted; nothing half-written is left" in stderr
+    _, alive = psutil.wait_procs(family, timeout=2)
+    assert not alive, f"left running: {[p.pid for p in alive]}"
+    assert not (out / "metrics.parquet").exists()
+    assert [p.name for p in out.rglob("*") if p.name.endswith((".tmp", ".partial"))] == []
