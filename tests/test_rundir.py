@@ -193,3 +193,18 @@ def test_the_files_of_a_run_and_its_report_respect_the_umask(tmp_path, umask):
                  "trials/plate-t1deg-impedance_inner-s0.mcap", "trials/plate-t1deg-impedance_inner-s0.rrd"):
         assert name in files, sorted(files)
     assert {name: oct(mode) for name, mode in files.items() if mode != 0o666 & ~umask} == {}
+
+
+def test_a_spec_is_built_once_though_the_command_line_and_the_batch_both_check_it(tmp_path, monkeypatch):
+    """``forcelab run`` checks the spec before it touches the run directory, and the batch asks
+    again: each trial is built (``tasks.build``, ~3 ms) once, not twice."""
+    import trials.tasks as tasks
+    from trials.batch import check_rundir, prepare
+
+    built = []
+    real = tasks.build
+    monkeypatch.setattr(tasks, "build", lambda params: built.append(params.trial_id) or real(params))
+    spec = parse(plate_spec(tilts=(1.0, 2.0, 3.0)))
+    spec.validate()
+    todo, *_ = prepare(check_rundir(tmp_path / "run"), spec, force=False)
+    assert sorted(built) == sorted(t.trial_id for t in todo) and len(built) == 3
