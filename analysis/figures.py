@@ -58,10 +58,12 @@ def _recorded(log: TrialLog, section: str, key: str):
         return None
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    """Render with Agg (headless: no pyplot, no window, no global backend change)."""
+def _save(fig: Figure, path: Path, key: str = "") -> Path:
+    """Render with Agg (headless: no pyplot, no window, no global backend change). key: the
+    figure's identity, kept in the PNG (``rows_key``)."""
     FigureCanvasAgg(fig)
-    write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
+    write_atomically(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png",
+                                                   metadata={FIGURE_KEY: key} if key else None))
     return path
 
 
@@ -336,7 +338,17 @@ def figure_key(row: dict[str, Any], title: str) -> str:
     return hashlib.sha1(f"{row['cache_key']}|{title}|{_FIGURE_CODE}".encode()).hexdigest()
 
 
-def _drawn_key(path: Path) -> str:
+def rows_key(metrics: pl.DataFrame, name: str) -> str:
+    """A figure of many trials' identity: its name, its rows' ``cache_key`` in order, this module
+    and matplotlib's version; '' when a row has no cache key (the figure is always drawn)."""
+    keys = metrics["cache_key"].to_list() if "cache_key" in metrics.columns else [None]
+    if not all(keys):
+        return ""
+    return hashlib.sha1("|".join([name, *keys, _FIGURE_CODE]).encode()).hexdigest()
+
+
+def drawn_key(path: Path) -> str:
+    """The identity kept in the PNG at ``path`` ('' if none: absent, or not a PNG)."""
     try:
         with Image.open(path) as image:
             return str(image.info.get(FIGURE_KEY, ""))
@@ -349,7 +361,7 @@ def draw_trial(log_path: str, row: dict[str, Any], path: str, title: str) -> str
     the same inputs (``figure_key``) is kept. Returns '' once drawn, else why there is no figure
     (the log could not be read)."""
     key = figure_key(row, title)
-    if key and _drawn_key(Path(path)) == key:
+    if key and drawn_key(Path(path)) == key:
         return ""
     try:
         log = read_trial(log_path, FIGURE_TOPICS)
@@ -374,7 +386,7 @@ def _scatter_lines(ax, frame: pl.DataFrame, x: str, y: str) -> None:
         ax.scatter(xs[~ok], ys[~ok], facecolors="white", edgecolors=color(c), s=22, zorder=3)
 
 
-def clearance_figure(metrics: pl.DataFrame, path: Path) -> Path | None:
+def clearance_figure(metrics: pl.DataFrame, path: Path, key: str = "") -> Path | None:
     """Peak contact force and insertion time against clearance (log axes), per controller."""
     peg = nominal(metrics).filter(pl.col("scene") == "peg", pl.col("clearance_mm").is_not_null())
     if peg.height == 0:
@@ -393,10 +405,10 @@ def clearance_figure(metrics: pl.DataFrame, path: Path) -> Path | None:
         ax.grid(True, which="both", lw=0.3, alpha=0.6)
     fig.legend(*left.get_legend_handles_labels(), loc="outside right center", fontsize=8)
     fig.suptitle("Peg-in-hole across clearances (filled: success, hollow: not)", fontsize=10)
-    return _save(fig, path)
+    return _save(fig, path, key)
 
 
-def switch_figure(metrics: pl.DataFrame, path: Path) -> Path | None:
+def switch_figure(metrics: pl.DataFrame, path: Path, key: str = "") -> Path | None:
     """Grouped bars: switch_transient_n per condition, one bar per law with a selection switch."""
     data = nominal(metrics).filter(pl.col("switch_transient_n").is_not_null())
     if data.height == 0:
@@ -424,10 +436,10 @@ def switch_figure(metrics: pl.DataFrame, path: Path) -> Path | None:
     ax.set_title("Selection-switch transient", fontsize=10)
     ax.grid(True, axis="y", lw=0.3, alpha=0.6)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _save(fig, path, key)
 
 
-def tilt_figure(metrics: pl.DataFrame, path: Path) -> Path | None:
+def tilt_figure(metrics: pl.DataFrame, path: Path, key: str = "") -> Path | None:
     """Final tilt and alignment time against the initial tilt, per controller."""
     plate = nominal(metrics).filter(pl.col("scene") == "plate", pl.col("tilt_deg").is_not_null())
     if plate.height == 0:
@@ -447,4 +459,4 @@ def tilt_figure(metrics: pl.DataFrame, path: Path) -> Path | None:
         ax.grid(True, lw=0.3, alpha=0.6)
     fig.legend(*left.get_legend_handles_labels(), loc="outside right center", fontsize=8)
     fig.suptitle("Tilted plate (filled: success, hollow: not)", fontsize=10)
-    return _save(fig, path)
+    return _save(fig, path, key)

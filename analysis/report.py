@@ -437,7 +437,9 @@ def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, mapper: Mappe
              "Selection-switch transient (switch_transient_n) per hybrid law and condition."),
             (figures.tilt_figure, "fig_tilt.png",
              "Final tilt and alignment time against the initial tilt, per controller.")):
-        path = draw(metrics, out / name)
+        key = figures.rows_key(metrics, name)
+        # drawn from the same rows before: kept (a figure with nothing to draw leaves no file)
+        path = out / name if key and figures.drawn_key(out / name) == key else draw(metrics, out / name, key)
         if path is not None:
             blocks.append(img(path, caption))
     return blocks

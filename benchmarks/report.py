@@ -19,6 +19,11 @@ directories, one per way of running, so both read the same files and neither wri
   may be busier or quieter than when the run ran). ``first_report_to_run`` = report_parallel_s /
   run_s (target <= 0.3 for the paper run).
 - ``per_trial_serial_ms``: report_serial_s per trial, one core's cost of a trial in the report.
+- ``report_serial_free_s``, ``report_parallel_free_s``, ``parallel_speedup_free``: each report's
+  length on free cores, from CPU times (per part: the lead's CPU plus its busiest worker's): on a
+  loaded machine, where Linux's autogroup scheduling gives a session one share however many
+  processes it runs, wall times cannot show a parallel gain; ``first_report_free_to_run_indexed``
+  = report_parallel_free_s / run_indexed_s, both as on free cores.
 
 Run: ``python benchmarks/report.py RUNDIR [--workers N] [--resimulate K]``.
 """
@@ -42,6 +47,8 @@ from trials.rundir import read_index
 from trials.runner import run_trial
 from trials.spec import parse
 
+from processes import Descendants
+
 
 def scratch_copy(rundir: Path, into: Path) -> Path:
     """The run's index, spec and logs in ``into``: hard links (the report only reads logs), copies
@@ -58,12 +65,22 @@ def scratch_copy(rundir: Path, into: Path) -> Path:
     return into
 
 
-def timed_report(rundir: Path, mapper, use_cache: bool) -> tuple[pl.DataFrame, float, float]:
-    t0 = time.perf_counter()
-    metrics = compute_metrics(rundir, mapper=mapper, use_cache=use_cache)
-    t1 = time.perf_counter()
-    write_report(rundir, metrics, mapper=mapper)
-    return metrics, t1 - t0, time.perf_counter() - t1
+def timed_report(rundir: Path, mapper, use_cache: bool) -> tuple[pl.DataFrame, list[float], float]:
+    """The report; its two parts' wall seconds, and its length on free cores: per part, this
+    process's CPU time plus the busiest worker's (``processes.Descendants``)."""
+    walls, free = [], 0.0
+    metrics = None
+    for part in ("metrics", "report"):
+        with Descendants() as workers:
+            t0, c0 = time.perf_counter(), time.process_time()
+            if part == "metrics":
+                metrics = compute_metrics(rundir, mapper=mapper, use_cache=use_cache)
+            else:
+                write_report(rundir, metrics, mapper=mapper)
+            walls.append(time.perf_counter() - t0)
+            free += time.process_time() - c0
+        free += workers.busiest_s()
+    return metrics, walls, free
 
 
 def resim_factor(rundir: Path, k: int) -> float:
@@ -100,8 +117,8 @@ def main() -> int:
         one, many = scratch_copy(args.rundir, scratch / "serial"), scratch_copy(args.rundir, scratch / "parallel")
         for log in (one / TRIALS).iterdir():  # into the page cache, so that neither run reads the disk
             log.read_bytes()
-        metrics_s, m_s, f_s = timed_report(one, serial, use_cache=False)
-        metrics_p, m_p, f_p = timed_report(many, pool_mapper(args.workers), use_cache=False)
+        metrics_s, (m_s, f_s), free_s = timed_report(one, serial, use_cache=False)
+        metrics_p, (m_p, f_p), free_p = timed_report(many, pool_mapper(args.workers), use_cache=False)
         t0 = time.perf_counter()
         timed_report(many, pool_mapper(args.workers), use_cache=True)
         rerun = time.perf_counter() - t0
@@ -115,6 +132,9 @@ def main() -> int:
         print(f"report_serial_s {serial_s:.2f} s")
         print(f"report_parallel_s {parallel_s:.2f} s")
         print(f"parallel_speedup {serial_s / parallel_s:.2f} ratio")
+        print(f"report_serial_free_s {free_s:.2f} s")
+        print(f"report_parallel_free_s {free_p:.2f} s")
+        print(f"parallel_speedup_free {free_s / free_p:.2f} ratio")
         print(f"metrics_serial_s {m_s:.2f} s")
         print(f"figures_serial_s {f_s:.2f} s")
         print(f"metrics_parallel_s {m_p:.2f} s")
@@ -127,6 +147,7 @@ def main() -> int:
         print(f"resim_factor {factor:.2f} ratio")
         print(f"run_s {indexed * factor:.1f} s")
         print(f"first_report_to_run {parallel_s / (indexed * factor):.3f} ratio")
+        print(f"first_report_free_to_run_indexed {free_p / indexed:.3f} ratio")
     finally:
         shutil.rmtree(scratch)
     return 0

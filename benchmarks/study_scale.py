@@ -13,7 +13,7 @@ many CPUs). Per size (suffix ``_half``, ``_full``):
 - ``concurrency``: the trials' wall_s / batch_s: how many trials ran at once (the workers used);
 - ``index_writes``, ``index_s``: the index's rewrites during the run and their total time;
 - ``peak_lead_mb`` and ``peak_worker_mb``: the largest resident set of the lead and of any of its
-  worker processes (sampled every 0.2 s);
+  worker processes (``processes.Descendants``);
 - ``analysis_s`` (``compute_metrics`` on the same workers, every log read), ``analysis_ms_per_trial``
   and ``report_pages_s`` (``write_report``: claims, tables, figures, pages).
 
@@ -36,9 +36,10 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
+
+from processes import Descendants
 
 SPEC = """
 name = "study-scale"
@@ -53,33 +54,6 @@ hold_s = 0.02
 [[grid]]
 seed = {seeds}
 """
-
-
-class PeakRss:
-    """The largest resident set of this process's descendants, sampled in a thread."""
-
-    def __init__(self, every_s: float = 0.2) -> None:
-        import psutil
-
-        self._me, self._every, self.peak_mb = psutil.Process(), every_s, 0.0
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._sample, daemon=True)
-
-    def _sample(self) -> None:
-        while not self._stop.wait(self._every):
-            try:
-                rss = [p.memory_info().rss for p in self._me.children(recursive=True)]
-            except Exception:  # noqa: BLE001 - a process that ended between listing and reading
-                continue
-            self.peak_mb = max([self.peak_mb, *(r / 2**20 for r in rss)])
-
-    def __enter__(self) -> "PeakRss":
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._stop.set()
-        self._thread.join()
 
 
 def one_size(n: int, out: Path, workers: int, executor: str) -> None:
@@ -102,7 +76,7 @@ def one_size(n: int, out: Path, workers: int, executor: str) -> None:
 
     batch.write_index = timed_write
     spec = parse(SPEC.format(seeds=list(range(n))), "study-scale")
-    with PeakRss() as workers_rss:
+    with Descendants() as workers_rss:
         t0 = time.perf_counter()
         spec.validate()
         t1 = time.perf_counter()

@@ -660,14 +660,16 @@ def test_a_figure_is_redrawn_only_when_what_it_shows_changes(rundir, tmp_path):
     for stale in (run / "report").glob("*"):
         stale.unlink()
     write_report(run, compute_metrics(run))
-    figure = run / "report" / "fig_peg-a.png"
-    drawn = figure.stat().st_mtime_ns
+    figure, across = run / "report" / "fig_peg-a.png", run / "report" / "fig_clearance.png"
+    drawn, drawn_across = figure.stat().st_mtime_ns, across.stat().st_mtime_ns
     write_report(run, compute_metrics(run))
     assert figure.stat().st_mtime_ns == drawn  # same log, same code: kept
+    assert across.stat().st_mtime_ns == drawn_across  # a figure across trials, of the same rows: kept
     log = run / "trials" / "peg-a.mcap"
     os.utime(log, ns=(log.stat().st_atime_ns, log.stat().st_mtime_ns + 10**9))
     write_report(run, compute_metrics(run))
     assert figure.stat().st_mtime_ns != drawn  # the log changed: drawn again
+    assert across.stat().st_mtime_ns != drawn_across
 
 
 def test_a_missing_or_empty_rundir_is_one_line_and_status_2(tmp_path, capsys):
