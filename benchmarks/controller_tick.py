@@ -17,7 +17,7 @@ import numpy as np
 
 import controllers as C
 from controllers.model import ik
-from sim2d import ArmParams, Mount, Plant, PlateScene, plate_tool
+from sim2d import ArmParams, Mount, PlateScene, make_plant, plate_tool
 from trials.trajectory import minimum_jerk
 
 REPEATS = 3
@@ -30,7 +30,7 @@ def recorded_inputs(controller_id: str):
     task = C.Task(force_axes=C.PLATE_TASK.force_axes, switch_start_m=scene.wall_y_m - 0.005)
     start = np.array([scene.wall_y_m - 0.02, scene.wall_center_z_m, 0.0])
     end = start + np.array([0.02, 0.03, 0.0])
-    plant = Plant(arm, scene, ik(model, start))
+    plant = make_plant(arm, scene, ik(model, start))
     controller = C.make_controller(controller_id, model, task, 1e-3)
     state, observation, inputs = controller.initial_state(), plant.initial_state(), []
     for k in range(3000):

@@ -20,20 +20,21 @@ import numpy as np
 from pymunk._chipmunk_cffi import lib
 
 from controllers.model import ArmModel, dynamics, ik
-from sim2d.plant import Plant
+from sim2d.chipmunk_plant import ChipmunkPlant
+from sim2d.plant import make_plant
 from trials.params import TrialParams
 from trials.tasks import build
 
 ROUNDS, TICKS_PER_ROUND = 15, 200
 
 
-def pressed_peg() -> tuple[Plant, np.ndarray]:
+def pressed_peg() -> tuple[ChipmunkPlant, np.ndarray]:
     """A peg 20 mm inside a 0.5 mm-clearance bore, pressed down and forward: in contact."""
     setup = build(TrialParams(clearance_mm=0.5))
     arm, scene = setup.arm, setup.scene
     model = ArmModel.from_arm_record(dataclasses.asdict(arm))
     q0 = ik(model, np.array([scene.entry_y_m + 0.02, scene.axis_z_m - 0.0002, 0.0]))
-    plant = Plant(arm, scene, q0, physics=setup.physics, sensor=setup.sensor)
+    plant = make_plant(arm, scene, q0, physics=setup.physics, sensor=setup.sensor)
     d = dynamics(model, q0, np.zeros(3))
     tau = d.G + d.J.T @ np.array([5.0, -8.0, 0.0])
     for _ in range(300):

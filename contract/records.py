@@ -10,7 +10,9 @@ MCAP stores each top-level value as JSON text; these functions see the decoded v
 Versions: 0 (no ``schema_version`` key): the sensor's range was stored as ``range_``, and there was
 no ``arm.brake_nm`` (no protective stop existed). 1: a compliant mount was one block on a spring of
 given damping coefficient and mass (``scene.mount``: stiffness_n_per_m, damping_ns_per_m,
-mass_kg), with no damping ratio, and the sensor had no quantisation or delay. 2: this module.
+mass_kg), with no damping ratio, and the sensor had no quantisation or delay. 2: there was one
+engine, Chipmunk: ``physics`` held its settings flat (dt, substeps, iterations, collision_slop_m),
+the arm had no rotor inertia and ``software`` did not name the engine. 3: this module.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 TRIAL_RECORD, OUTCOME_RECORD, STABILITY_RECORD = "trial", "outcome", "stability"
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 
 
@@ -52,7 +54,7 @@ ARM = _object({
     "friction": _object({"coulomb_nm": _numbers(3), "viscous_nms": _numbers(3), "enabled": {"type": "boolean"}}),
     "q_min_rad": _numbers(3), "q_max_rad": _numbers(3), "tau_max_nm": _numbers(3),
     "brake_nm": {"anyOf": [_numbers(3), {"type": "null"}]},
-    "base_yz_m": _numbers(2), "gravity_mps2": _number(),
+    "base_yz_m": _numbers(2), "gravity_mps2": _number(), "rotor_inertia_kgm2": _numbers(3),
 })
 _POLYGONS = {"type": "object", "additionalProperties": {"type": "array", "items": _numbers(2), "minItems": 2}}
 _MOUNT = _object({"stiffness_n_per_m": _number(nullable=True), "damping_ratio": _number(),
@@ -90,11 +92,13 @@ SECTIONS: dict[str, dict] = {
                      "sensor_range": {"anyOf": [_numbers(3), {"type": "null"}]}}),
     "gains": {"type": "object"},
     "arm": ARM,
-    "physics": _object({"dt": _number(), "substeps": {"type": "integer"}, "iterations": {"type": "integer"}}),
+    # per engine: its name and version, the time stepping, and its own solver settings
+    "physics": _object({"engine": {"type": "string", "minLength": 1}, "version": {"type": "string"},
+                        "dt": _number(), "substeps": {"type": "integer"}, "solver": {"type": "object"}}),
     "sensor": _object({"noise_std": _numbers(3), "bias": _numbers(3), "lowpass_hz": _number(nullable=True),
                        "range": _numbers(3), "adc_bits": {"type": ["integer", "null"]},
                        "dac_bits": {"type": ["integer", "null"]}, "delay_ticks": {"type": "integer"}}),
-    "software": {"type": "object", "additionalProperties": {"type": "string"}},
+    "software": {**_object({"engine": {"type": "string", "minLength": 1}}), "additionalProperties": {"type": "string"}},
 }
 TRIAL_SCHEMA = {"$schema": DRAFT, "title": "forcelab.TrialRecord", **_object(SECTIONS)}
 OUTCOME_SCHEMA = {"$schema": DRAFT, "title": "forcelab.OutcomeRecord", **_object({
@@ -163,6 +167,8 @@ def adapt(record: dict) -> dict:
         record, version = _from_version_0(record), 1
     if version == 1:
         record, version = _from_version_1(record), 2
+    if version == 2:
+        record, version = _from_version_2(record), 3
     if version != SCHEMA_VERSION:
         raise RecordError(f"trial record schema_version {version!r}: this forcelab reads versions 0 to "
                           f"{SCHEMA_VERSION}")
@@ -192,6 +198,22 @@ def _from_version_1(record: dict) -> dict:
     sensor = record.get("sensor")
     if isinstance(sensor, dict) and "delay_ticks" not in sensor:  # version 1 had an ideal signal chain
         out["sensor"] = {"adc_bits": None, "dac_bits": None, "delay_ticks": 0, **sensor}
+    return out
+
+
+def _from_version_2(record: dict) -> dict:
+    out = {**record, "schema_version": 3}
+    physics, software = record.get("physics"), record.get("software")
+    pymunk = software.get("pymunk", "unknown") if isinstance(software, dict) else "unknown"
+    if isinstance(physics, dict) and "engine" not in physics:  # version 2 ran on Chipmunk only
+        solver = {key: physics[key] for key in ("iterations", "collision_slop_m") if key in physics}
+        out["physics"] = {"engine": "chipmunk", "version": pymunk, "solver": solver,
+                          **{key: value for key, value in physics.items() if key not in solver}}
+    if isinstance(software, dict) and "engine" not in software:
+        out["software"] = {**software, "engine": f"chipmunk {pymunk}"}
+    arm = record.get("arm")
+    if isinstance(arm, dict) and "rotor_inertia_kgm2" not in arm:  # and modelled no rotors
+        out["arm"] = {**arm, "rotor_inertia_kgm2": [0.0, 0.0, 0.0]}
     return out
 
 

@@ -29,3 +29,6 @@ VERDICTS = (REPRODUCED, PARTLY, NOT_REPRODUCED, CALIBRATED, NOT_TESTED, NOT_APPL
 
 #: The arm is drawn for the viewers (Rerun, Foxglove's /scene) every this many control ticks.
 ARM_EVERY_TICKS = 10
+
+#: The plant's engines (``sim2d.plant``); the first is the default.
+ENGINES = ("chipmunk", "mujoco")

@@ -146,7 +146,11 @@ class ArmParams:
 
     ``brake_nm``: each joint's holding brake (engaged by a protective stop), the torque up to which
     it holds the joint still; rated at the actuator's peak torque, as joint brakes of industrial
-    arms are sized to stop and hold the arm under its own peak drive torque."""
+    arms are sized to stop and hold the arm under its own peak drive torque.
+
+    ``rotor_inertia_kgm2``: each joint's motor and gear inertia reflected to the joint's output
+    (the rotor's inertia times the gear ratio squared), driven by the joint's rate relative to the
+    previous link; only the mujoco engine models it."""
 
     links: tuple[LinkParams, LinkParams, LinkParams] = (
         uniform_link(0.45, 8.0),
@@ -161,6 +165,7 @@ class ArmParams:
     brake_nm: tuple[float, float, float] = (150.0, 80.0, 20.0)
     base_yz_m: tuple[float, float] = (0.0, 0.0)
     gravity_mps2: float = 9.81
+    rotor_inertia_kgm2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         _check_triple("arm", "links", self.links)
@@ -168,12 +173,14 @@ class ArmParams:
         _check_triple("arm", "q_max_rad", self.q_max_rad)
         _check_triple("arm", "tau_max_nm", self.tau_max_nm)
         _check_triple("arm", "brake_nm", self.brake_nm)
+        _check_triple("arm", "rotor_inertia_kgm2", self.rotor_inertia_kgm2)
         for i in range(N_JOINTS):
             lo, hi = self.q_min_rad[i], self.q_max_rad[i]
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise ValueError(f"arm.q_min_rad[{i}] must be < arm.q_max_rad[{i}], got {lo!r}, {hi!r}")
             _check_positive("arm", f"tau_max_nm[{i}]", self.tau_max_nm[i])
             _check_positive("arm", f"brake_nm[{i}]", self.brake_nm[i])
+            _check_non_negative("arm", f"rotor_inertia_kgm2[{i}]", self.rotor_inertia_kgm2[i])
         if len(self.base_yz_m) != 2 or not all(math.isfinite(v) for v in self.base_yz_m):
             raise ValueError(f"arm.base_yz_m must be two finite numbers, got {self.base_yz_m!r}")
         _check_non_negative("arm", "gravity_mps2", self.gravity_mps2)

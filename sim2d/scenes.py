@@ -174,6 +174,11 @@ class PlateScene:
         return {"wall": [(y0, zc - h), (y0 + t, zc - h), (y0 + t, zc + h), (y0, zc + h)]}
 
 
+def surface_origin(vertices: list[tuple[float, float]]) -> tuple[float, float]:
+    """Where a compliant surface's body sits (its vertices' mean): its spring's rest point."""
+    return (sum(v[0] for v in vertices) / len(vertices), sum(v[1] for v in vertices) / len(vertices))
+
+
 class Scene(Protocol):
     """What the plant needs of an environment: world-frame convex polygons (Y, Z) of its surfaces,
     rigid or each on its spring (``mount``), the tool shape it is meant for, the tool-environment

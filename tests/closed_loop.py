@@ -9,7 +9,7 @@ import numpy as np
 
 import controllers as C
 from controllers.model import ik
-from sim2d import ArmParams, JointFriction, Mount, PegScene, Plant, PlateScene, SensorParams, plate_tool
+from sim2d import ArmParams, JointFriction, Mount, PegScene, PlateScene, SensorParams, make_plant, plate_tool
 from trials.loop import run_loop
 from trials.trajectory import minimum_jerk
 
@@ -25,7 +25,7 @@ def model_of(arm: ArmParams) -> C.ArmModel:
 
 def build(controller_id, arm, scene, x0, task, gains=None, sensor=SensorParams()):
     model = model_of(arm)
-    plant = Plant(arm, scene, ik(model, np.asarray(x0, dtype=float)), sensor=sensor)
+    plant = make_plant(arm, scene, ik(model, np.asarray(x0, dtype=float)), sensor=sensor)
     return plant, C.make_controller(controller_id, model, task, DT, gains)
 
 

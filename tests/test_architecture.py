@@ -20,10 +20,10 @@ ALLOWED = {
     "forcelab": {"contract", "controllers", "trials", "analysis"},  # the application: command line, tuning
 }
 FORBIDDEN_THIRD_PARTY = {
-    "contract": {"pymunk", "rerun", "numpy"},  # data and schemas, readable by any room
-    "controllers": {"pymunk", "mcap", "rerun", "polars"},
-    "analysis": {"pymunk", "rerun"},
-    "trials": {"pymunk"},  # the plant's engine stays behind sim2d
+    "contract": {"pymunk", "mujoco", "rerun", "numpy"},  # data and schemas, readable by any room
+    "controllers": {"pymunk", "mujoco", "mcap", "rerun", "polars"},
+    "analysis": {"pymunk", "mujoco", "rerun"},
+    "trials": {"pymunk", "mujoco"},  # the plant's engines stay behind sim2d
 }
 
 

@@ -46,6 +46,7 @@ SPECS = {
     "hold.toml": b"[defaults]\nhold_s = 1e9\n" + GRID.encode(),
     "slow.toml": b"[defaults]\nspeed_mps = 1e-5\n" + GRID.encode(),
     "substeps.toml": b"[defaults]\nsubsteps = 100000\n" + GRID.encode(),
+    "engine.toml": b"[defaults]\nengine = 'bullet'\n" + GRID.encode(),
     # 10^6 trials: refused from the axes' lengths, before one is expanded (which would take minutes)
     "million.toml": ("[defaults]\nscene = 'plate'\n" + GRID + "seed = [" + ", ".join(map(str, range(1000))) + "]\ntilt_deg = ["
                      + ", ".join(f"{t}.0" for t in range(1000)) + "]\n").encode(),
@@ -77,6 +78,7 @@ CASES = [
     ("spec-removed-gain", "run {spec:time_step.toml} --out {run}", "gains.switch_step_s is not a gain of this controller"),
     ("spec-unread-gain", "run {spec:unread_gain.toml} --out {run}", "gains.kpf is not a gain of this controller"),
     ("spec-controller", "run {spec:pid.toml} --out {run}", "controller must be one of"),
+    ("spec-engine", "run {spec:engine.toml} --out {run}", "spec field engine must be one of chipmunk, mujoco, got 'bullet'"),
     ("spec-gain-set", "run {spec:gain_set.toml} --out {run}", "gain_set 'tuned' is not defined"),
     ("spec-stop", "run {spec:stop.toml} --out {run}", "protective_stop_n must be >= 0, got -5.0"),
     ("spec-path", "run {spec:short_path.toml} --out {run}", "speed_mps 0.01 cannot be reached on a 2 mm path"),

@@ -74,6 +74,25 @@ def test_a_version_1_compliant_mount_gets_its_damping_ratio(record):
     assert rigid["moving_mass_kg"] is None and rigid["damping_ratio"] == 0.0
 
 
+def test_a_version_2_record_ran_on_chipmunk_without_rotors(record):
+    """Version 2 held Chipmunk's settings flat in ``physics`` and named no engine."""
+    old = copy.deepcopy(record)
+    old["schema_version"] = 2
+    old["physics"] = {"dt": 0.001, "substeps": 10, "iterations": 30, "collision_slop_m": 1e-7}
+    del old["software"]["engine"], old["arm"]["rotor_inertia_kgm2"]
+    adapted = records.adapt(old)
+    assert adapted["physics"] == {"engine": "chipmunk", "version": old["software"]["pymunk"], "dt": 0.001,
+                                  "substeps": 10, "solver": {"iterations": 30, "collision_slop_m": 1e-7}}
+    assert adapted["software"]["engine"] == f"chipmunk {old['software']['pymunk']}"
+    assert adapted["arm"]["rotor_inertia_kgm2"] == [0.0, 0.0, 0.0]
+    for name in records.SECTIONS:
+        records.checked_section(adapted, name)
+
+
+def test_the_record_names_the_engine_that_ran(record):
+    assert record["physics"]["engine"] == "chipmunk" and record["software"]["engine"].startswith("chipmunk ")
+
+
 def test_a_record_of_an_unknown_version_is_refused(record):
     newer = records.SCHEMA_VERSION + 1
     with pytest.raises(records.RecordError, match=f"schema_version {newer}: this forcelab reads versions 0 to "

@@ -14,7 +14,7 @@ from closed_loop import (
 )
 from controllers.gains import ImplicitGains, ImpedanceGains
 from controllers.model import dynamics, forward_dynamics, ik
-from sim2d import Mount, Plant, SensorParams
+from sim2d import Mount, SensorParams, make_plant
 from sim2d.plant import PhysicsParams
 
 FREE_PATH = ((0.45, 0.30, 0.0), (0.60, 0.40, 0.1), 1.5)  # 0.18 m and 0.1 rad in 1.5 s
@@ -255,7 +255,7 @@ def test_contact_wrench_from_sensor_removes_the_tool_s_inertia():
     for _ in range(5):
         q = ik(model, np.array([0.5, 0.3, rng.uniform(-0.5, 0.5)]))
         tau = dynamics(model, q, np.zeros(3)).G + rng.uniform(-1, 1, 3) * np.array([60.0, 30.0, 8.0])
-        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=1e-4, substeps=1),
+        plant = make_plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=1e-4, substeps=1),
                       sensor=IDEAL_SENSOR)
         observation = plant.step(tau)
         a_tcp = dynamics(model, q, np.zeros(3)).J @ forward_dynamics(model, q, np.zeros(3), tau)

@@ -49,7 +49,7 @@ def test_the_documented_law_runs_on_the_plant():
 
     import controllers as C
     from controllers.model import ik
-    from sim2d import ArmParams, PegScene, Plant, SensorParams
+    from sim2d import ArmParams, PegScene, SensorParams, make_plant
 
     text = (ROOT / "docs" / "architecture.md").read_text()
     code = text.split("```python\n", 1)[1].split("```", 1)[0]
@@ -59,7 +59,7 @@ def test_the_documented_law_runs_on_the_plant():
     model = C.ArmModel.from_arm_record(dataclasses.asdict(arm))
     law = namespace["DampedHold"](model, namespace["DampedHoldGains"](), C.PEG_TASK, 1e-3)
     x0 = np.array([0.5, 0.3, 0.0])
-    plant = Plant(arm, PegScene(entry_y_m=5.0), ik(model, x0), sensor=SensorParams(noise_std=(0.0, 0.0, 0.0)))
+    plant = make_plant(arm, PegScene(entry_y_m=5.0), ik(model, x0), sensor=SensorParams(noise_std=(0.0, 0.0, 0.0)))
     state, observation = law.initial_state(), plant.initial_state()
     for _ in range(500):
         command, state = law.step(state, C.Sensed(observation.t, observation.q, observation.qd,

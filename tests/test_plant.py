@@ -11,7 +11,7 @@ import pytest
 
 from controllers.model import ArmModel, dynamics, forward_dynamics, gravity, ik, mass_matrix
 from sim2d.arm import ArmParams, JointFriction, LinkParams, peg_tool, plate_tool
-from sim2d.plant import Plant, PhysicsParams
+from sim2d.plant import PhysicsParams, make_plant
 from sim2d.scenes import PAPER_CLEARANCES_MM, Mount, PegScene, PlateScene
 from sim2d.sensor import SensorParams
 
@@ -33,7 +33,7 @@ def test_model_and_plant_accelerations_agree_at_the_default_substep():
     for _ in range(25):
         q, qd = rng.uniform(-1.5, 1.5, 3), rng.uniform(-2.0, 2.0, 3)
         tau = rng.uniform(-1.0, 1.0, 3) * np.array([60.0, 30.0, 8.0])
-        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=h, substeps=1))
+        plant = make_plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=h, substeps=1))
         plant.set_state(q, qd)
         qdd_plant = (plant.step(tau).qd - qd) / h
         qdd_model = forward_dynamics(model, q, qd, tau)
@@ -45,7 +45,7 @@ def test_model_and_plant_accelerations_agree_at_the_default_substep():
 @pytest.mark.parametrize("q0", [(0.3, 1.2, -1.5), (-0.4, 2.0, -1.2), (1.0, -1.4, 0.9)])
 def test_gravity_compensation_from_the_model_holds_the_arm_still(q0):
     model = model_of(FRICTIONLESS)
-    plant = Plant(FRICTIONLESS, OUT_OF_REACH, np.array(q0))
+    plant = make_plant(FRICTIONLESS, OUT_OF_REACH, np.array(q0))
     start = plant.tcp_pose()
     state = None
     for _ in range(2000):
@@ -65,7 +65,7 @@ def test_stiction_holds_a_joint_below_the_coulomb_torque_and_not_above(joint):
     coulomb = arm.friction.coulomb_nm[joint]
     moved = {}
     for factor in (0.8, 1.2):
-        plant = Plant(arm, OUT_OF_REACH, q0)
+        plant = make_plant(arm, OUT_OF_REACH, q0)
         extra = np.zeros(3)
         extra[joint] = factor * coulomb
         for _ in range(500):
@@ -89,7 +89,7 @@ def test_sensor_at_rest_reads_the_tool_weight_in_both_frames(theta_deg):
     model = model_of(arm)
     theta = math.radians(theta_deg)
     q0 = ik(model, np.array([0.45, 0.35, theta]))
-    plant = Plant(arm, OUT_OF_REACH, q0, sensor=NOISELESS)
+    plant = make_plant(arm, OUT_OF_REACH, q0, sensor=NOISELESS)
     for _ in range(200):
         q, _ = plant.joint_state()
         state = plant.step(gravity(model, q))
@@ -108,7 +108,7 @@ def test_sensor_reads_a_known_push_against_a_rigid_wall():
     model = model_of(arm)
     scene = PlateScene(tilt_deg=0.0)
     q0 = ik(model, np.array([scene.wall_y_m - 0.0005, scene.wall_center_z_m, 0.0]))
-    plant = Plant(arm, scene, q0, sensor=NOISELESS)
+    plant = make_plant(arm, scene, q0, sensor=NOISELESS)
     push = np.array([20.0, 0.0, 0.0])
     for _ in range(1500):
         q, qd = plant.joint_state()
@@ -131,7 +131,7 @@ def insert_peg(scene: PegScene, misalignment_m: float, substeps: int = 10, speed
     model = model_of(arm)
     y_start, y_end = scene.entry_y_m - 0.005, scene.bottom_y_m + 0.001
     z = scene.axis_z_m + misalignment_m
-    plant = Plant(arm, scene, ik(model, np.array([y_start, z, 0.0])),
+    plant = make_plant(arm, scene, ik(model, np.array([y_start, z, 0.0])),
                   physics=PhysicsParams(substeps=substeps), sensor=NOISELESS)
     stiffness = np.array([3000.0, 300.0, 3.0])
     damping = 2.0 * np.sqrt(stiffness * np.array([3.0, 3.0, 0.02]))
@@ -173,7 +173,7 @@ def test_free_swing_conserves_energy():
     """Friction off, no torque, 2 s of swinging within the joint limits: the total energy moves
     by less than 1 % of the peak kinetic energy of the swing (the energy that changes form)."""
     model = model_of(FRICTIONLESS)
-    plant = Plant(FRICTIONLESS, OUT_OF_REACH, np.array([-1.0, 0.6, 0.4]))
+    plant = make_plant(FRICTIONLESS, OUT_OF_REACH, np.array([-1.0, 0.6, 0.4]))
     e0 = plant.energy()
     drift = peak_kinetic = 0.0
     for _ in range(2000):
@@ -191,7 +191,7 @@ def test_a_joint_driven_into_its_limit_stops_there_and_leaves_it_freely():
     """Gravity compensated, the wrist pushed at 2 N m towards +: it swings into its limit and rests
     on it within 1 mrad and 1 mrad/s. Pushed back, it leaves the limit without sticking to it."""
     model = model_of(FRICTIONLESS)
-    plant = Plant(FRICTIONLESS, OUT_OF_REACH, np.array([0.3, 1.2, 1.5]))
+    plant = make_plant(FRICTIONLESS, OUT_OF_REACH, np.array([0.3, 1.2, 1.5]))
     q_max = FRICTIONLESS.q_max_rad[2]
 
     def push(torque: float):
@@ -217,9 +217,9 @@ def test_a_joint_driven_into_its_limit_stops_there_and_leaves_it_freely():
         (lambda: Mount(stiffness_n_per_m=-5.0), "stiffness_n_per_m"),
         (lambda: SensorParams(noise_std=(0.1, -0.1, 0.0)), "noise_std"),
         (lambda: PhysicsParams(substeps=0), "substeps"),
-        (lambda: Plant(ArmParams(tool=peg_tool(30.0)), PegScene(peg_diameter_mm=40.0), np.zeros(3)), "peg_diameter_mm"),
-        (lambda: Plant(ArmParams(), PlateScene(), np.zeros(3)), "tool.shape"),
-        (lambda: Plant(ArmParams(), PegScene(), np.array([0.0, np.nan, 0.0])), "q0"),
+        (lambda: make_plant(ArmParams(tool=peg_tool(30.0)), PegScene(peg_diameter_mm=40.0), np.zeros(3)), "peg_diameter_mm"),
+        (lambda: make_plant(ArmParams(), PlateScene(), np.zeros(3)), "tool.shape"),
+        (lambda: make_plant(ArmParams(), PegScene(), np.array([0.0, np.nan, 0.0])), "q0"),
     ],
 )
 def test_impossible_descriptions_are_refused_naming_the_field(build, field):
@@ -237,7 +237,7 @@ def test_the_wrist_feels_the_tool_accelerate(seed=3):
     for _ in range(5):
         q = ik(model, np.array([0.5, 0.3, rng.uniform(-0.5, 0.5)]))
         tau = gravity(model, q) + rng.uniform(-1, 1, 3) * np.array([60.0, 30.0, 8.0])
-        plant = Plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=1e-4, substeps=1), sensor=NOISELESS)
+        plant = make_plant(FRICTIONLESS, OUT_OF_REACH, q, physics=PhysicsParams(dt=1e-4, substeps=1), sensor=NOISELESS)
         state = plant.step(tau)
         a_tcp = dynamics(model, q, np.zeros(3)).J @ forward_dynamics(model, q, np.zeros(3), tau)
         theta, alpha = q.sum(), a_tcp[2]
@@ -260,7 +260,7 @@ def test_a_line_contact_carries_the_moment_that_presses_it():
     model = model_of(FRICTIONLESS)
     scene = PegScene(clearance_mm=1.0)
     x = np.array([scene.entry_y_m + 0.03, scene.axis_z_m - 0.0003, 0.0])
-    plant = Plant(FRICTIONLESS, scene, ik(model, x), sensor=NOISELESS)
+    plant = make_plant(FRICTIONLESS, scene, ik(model, x), sensor=NOISELESS)
     push = np.array([0.0, -20.0, 0.3])
     for _ in range(1500):
         q, qd = plant.joint_state()
@@ -282,7 +282,7 @@ def test_the_wrist_sensor_has_table_1_ranges_on_its_true_axes(push, axis, clippe
     arm = FRICTIONLESS
     model = model_of(arm)
     x0 = np.array([0.45, 0.1, 0.0])
-    plant = Plant(arm, OUT_OF_REACH, ik(model, x0), sensor=NOISELESS)
+    plant = make_plant(arm, OUT_OF_REACH, ik(model, x0), sensor=NOISELESS)
     push = np.array(push)
     hold = np.array([2e4, 2e4, 200.0])  # a stiff hold, so the pose stays at theta = 0
     for _ in range(300):
@@ -306,7 +306,7 @@ def test_a_compliant_surface_deforms_by_the_force_over_its_stiffness():
     scene = PegScene(clearance_mm=1.0, mount=Mount(stiffness_n_per_m=k))
     model = model_of(FRICTIONLESS)
     x = np.array([scene.bottom_y_m - 0.0002, scene.axis_z_m, 0.0])
-    plant = Plant(FRICTIONLESS, scene, ik(model, x), sensor=NOISELESS)
+    plant = make_plant(FRICTIONLESS, scene, ik(model, x), sensor=NOISELESS)
     push = np.array([40.0, 0.0, 0.0])
     hold, damping = np.array([0.0, 2000.0, 20.0]), np.array([60.0, 60.0, 0.5])  # Z and theta held
     for _ in range(2000):
@@ -325,7 +325,7 @@ def wedge(physics: PhysicsParams, mount: Mount) -> float:
     scene = PegScene(clearance_mm=0.01, mount=mount)
     model = model_of(FRICTIONLESS)
     x0 = np.array([scene.entry_y_m + 0.02, scene.axis_z_m, 0.0])
-    plant = Plant(FRICTIONLESS, scene, ik(model, x0), physics=physics, sensor=NOISELESS)
+    plant = make_plant(FRICTIONLESS, scene, ik(model, x0), physics=physics, sensor=NOISELESS)
     target = x0 + np.array([0.0, 0.0, 0.02])  # a turn the bore does not allow: it wedges
     stiffness, damping = np.array([2000.0, 2000.0, 200.0]), np.array([60.0, 60.0, 2.0])
     peak = 0.0

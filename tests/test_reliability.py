@@ -283,12 +283,12 @@ def test_a_controller_fault_held_past_its_limit_ends_the_trial_diverged(tmp_path
 
 
 def test_a_software_failure_is_an_error_and_the_run_exits_1(tmp_path, monkeypatch, capsys):
-    from sim2d import Plant
+    from sim2d.chipmunk_plant import ChipmunkPlant
 
     def broken(self, tau, external_wrench=None):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(Plant, "step", broken)
+    monkeypatch.setattr(ChipmunkPlant, "step", broken)
     out = tmp_path / "run"
     assert main(["run", str(_write(tmp_path / "s.toml", plate_spec())), "--out", str(out), "--workers", "1"]) == 1
     stdout = capsys.readouterr().out

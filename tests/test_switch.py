@@ -13,7 +13,7 @@ from analysis.logs import read_trial
 from closed_loop import WITH_FRICTION, model_of
 from controllers.hybrid import leading_coordinate, switch_fraction
 from controllers.model import ik
-from sim2d import Plant
+from sim2d import make_plant
 from trials.loop import run_loop
 from trials.params import TrialParams
 from trials.rundir import trial_paths
@@ -136,7 +136,7 @@ def selection_after_first_contact(params: TrialParams, after_s: float = 0.001) -
     plant, controller and reference, as ``forcelab run`` has them), and S's final value, the task's
     split. The trial stops there: the switch is over by then or never."""
     setup = build(params)
-    plant = Plant(setup.arm, setup.scene, setup.q0, physics=setup.physics, sensor=setup.sensor, seed=params.seed)
+    plant = make_plant(setup.arm, setup.scene, setup.q0, physics=setup.physics, sensor=setup.sensor, seed=params.seed)
     seen: dict = {}
 
     def on_tick(ref, command, observation) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field, fields
 
-from contract.vocabulary import CONTROLLER_IDS
+from contract.vocabulary import CONTROLLER_IDS, ENGINES
 
 from .scenes import SCENE_KINDS
 
@@ -83,6 +83,7 @@ class TrialParams:
     sensor_delay_ticks: int = _param(
         0, "whole control ticks between the sensor's sample and the controller (at most the trial's ticks: "
         "a longer delay would show the controller nothing but its first reading)")
+    engine: str = _param(ENGINES[0], f"the plant's physics engine: {', '.join(ENGINES)} (sim2d/plant.py)")
     substeps: int = _param(10, f"physics substeps per 1 ms control tick (1 to {MAX_SUBSTEPS})")
     solver_iterations: int = _param(
         30, f"contact and joint solver iterations per substep (1 to {MAX_SOLVER_ITERATIONS})")
@@ -114,6 +115,8 @@ class TrialParams:
                 raise ValueError(f"spec field {f.name} must be finite, got {value!r}")
         if self.controller not in CONTROLLER_IDS:
             raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLER_IDS)}, got {self.controller!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"spec field engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
         if self.scene not in SCENE_KINDS:
             raise ValueError(f"spec field scene must be one of {', '.join(SCENE_KINDS)}, got {self.scene!r}")
         for name in ("approach_mm", "speed_mps", "hold_s", "sensor_lowpass_hz", "model_mass_scale",

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from contract.records import SCHEMA_VERSION, STABILITY_RECORD, check_outcome_record, check_stability_record, check_trial_record
 from contract.vocabulary import ARM_EVERY_TICKS
-from sim2d import Plant
+from sim2d import make_plant, physics_record
 
 from .loop import run_loop
 from .params import TrialParams
@@ -49,9 +49,11 @@ class TrialDiverged(Exception):
         self.reason, self.t_s = reason, t_s
 
 
-def software_versions() -> dict:
-    versions = {"python": platform.python_version()}
-    for package in ("forcelab", "numpy", "pymunk", "mcap", "rerun-sdk", "polars"):
+def software_versions(physics: dict) -> dict:
+    """The versions of what ran the trial, ``engine`` naming the plant's engine and its version
+    (from the ``physics`` record)."""
+    versions = {"python": platform.python_version(), "engine": f"{physics['engine']} {physics['version']}"}
+    for package in ("forcelab", "numpy", "pymunk", "mujoco", "mcap", "rerun-sdk", "polars"):
         try:
             versions[package] = importlib_metadata.version(package)
         except importlib_metadata.PackageNotFoundError:
@@ -64,6 +66,7 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
     enough to re-run the trial and to check the log against rigid-body dynamics without this code."""
     scene, sensor = setup.scene, setup.sensor
     scene_record = SCENE_KINDS[setup.params.scene].record(scene)
+    physics = physics_record(setup.physics)
     return check_trial_record({
         "schema_version": SCHEMA_VERSION,
         "trial_id": setup.params.trial_id,
@@ -74,11 +77,11 @@ def trial_metadata(setup: TrialSetup, resolved_gains) -> dict:
         "task": dataclasses.asdict(setup.task),
         "gains": dataclasses.asdict(resolved_gains),
         "arm": setup.arm_record,
-        "physics": dataclasses.asdict(setup.physics),
+        "physics": physics,
         "sensor": {"noise_std": list(sensor.noise_std), "bias": list(sensor.bias), "lowpass_hz": sensor.lowpass_hz,
                    "range": list(sensor.range_), "adc_bits": sensor.adc_bits, "dac_bits": sensor.dac_bits,
                    "delay_ticks": sensor.delay_ticks},
-        "software": software_versions(),
+        "software": software_versions(physics),
         "seed": setup.params.seed,
     })
 
@@ -94,7 +97,7 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
     row = {"trial_id": params.trial_id, "status": "ok", "reason": "", "stop_t_s": None,
            "wall_s": 0.0, "sim_s": 0.0, "ticks": 0}
     setup = build(params)
-    plant = Plant(setup.arm, setup.scene, setup.q0, physics=setup.physics, sensor=setup.sensor, seed=params.seed)
+    plant = make_plant(setup.arm, setup.scene, setup.q0, physics=setup.physics, sensor=setup.sensor, seed=params.seed)
     controller = make_controller(setup)
     recorder = None
     if record:

@@ -13,7 +13,7 @@ import numpy as np
 
 import controllers as C
 from controllers.model import ik
-from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams, tool_outline
+from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams, check_buildable, tool_outline
 from contract.records import check_section
 
 from .params import MAX_TRIAL_S, TrialParams
@@ -80,7 +80,8 @@ def build(params: TrialParams) -> TrialSetup:
     sensor = SensorParams(noise_std=(noise, noise, noise / 30), lowpass_hz=params.sensor_lowpass_hz,
                           adc_bits=params.sensor_adc_bits or None, dac_bits=params.sensor_dac_bits or None,
                           delay_ticks=params.sensor_delay_ticks)
-    physics = PhysicsParams(substeps=params.substeps, iterations=params.solver_iterations)
+    physics = PhysicsParams(substeps=params.substeps, iterations=params.solver_iterations, engine=params.engine)
+    check_buildable(arm, scene, physics)
     C.make_controller(params.controller, model, task, physics.dt, params.gains)  # validates the gains
     distance = float(np.linalg.norm(end - start))
     duration = cruise_duration(distance, params.speed_mps, RAMP_S) + params.hold_s
