@@ -62,6 +62,7 @@ _FIELD_RULES = {
     "base_yz_m": (2, -math.inf, True),
     "gravity_mps2": (None, 0.0, False),
     "tau_max_nm": (N_JOINTS, 0.0, True),
+    "rotor_inertia_kgm2": (N_JOINTS, 0.0, False),
 }
 
 
@@ -82,6 +83,9 @@ class _Coefficients(NamedTuple):
     ga1: float  # g a_j
     ga2: float
     ga3: float
+    r1: float  # each joint's reflected rotor inertia, on M's diagonal
+    r2: float
+    r3: float
 
 
 @dataclass(frozen=True)
@@ -103,6 +107,10 @@ class ArmModel:
     base_yz_m: tuple[float, float]
     gravity_mps2: float
     tau_max_nm: tuple[float, float, float]
+    #: each joint's rotor inertia reflected to its output: it turns with the joint's rate relative
+    #: to the previous link, so it adds to M's diagonal alone (its gyroscopic coupling to the
+    #: carrying link is neglected, as MuJoCo's armature does)
+    rotor_inertia_kgm2: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name, (entries, lower, strict) in _FIELD_RULES.items():
@@ -152,6 +160,9 @@ class ArmModel:
             ga1=g * a1,
             ga2=g * a2,
             ga3=g * a3,
+            r1=self.rotor_inertia_kgm2[0],
+            r2=self.rotor_inertia_kgm2[1],
+            r3=self.rotor_inertia_kgm2[2],
         )
 
     @classmethod
@@ -173,18 +184,23 @@ class ArmModel:
             base_yz_m=tuple(d["base_yz_m"]),
             gravity_mps2=d["gravity_mps2"],
             tau_max_nm=tuple(d["tau_max_nm"]),
+            rotor_inertia_kgm2=tuple(d["rotor_inertia_kgm2"]),
         )
 
 
 
-def with_model_error(model: ArmModel, mass_scale: float = 1.0) -> ArmModel:
-    """A copy of ``model`` whose link and tool masses and inertias are multiplied by ``mass_scale``.
+def with_model_error(model: ArmModel, mass_scale: float = 1.0, rotor_inertia_scale: float = 1.0) -> ArmModel:
+    """A copy of ``model`` whose link and tool masses and inertias are multiplied by ``mass_scale``
+    and its rotor inertias by ``rotor_inertia_scale``.
 
-    Geometry (lengths, COM positions) is unchanged, so M(q) and G(q) scale by exactly ``mass_scale``.
+    Geometry (lengths, COM positions) is unchanged, so without rotors M(q) and G(q) scale by
+    exactly ``mass_scale``.
     """
     check_number("mass_scale", mass_scale, 0.0, True)
+    check_number("rotor_inertia_scale", rotor_inertia_scale, 0.0)
     return replace(
         model,
+        rotor_inertia_kgm2=tuple(r * rotor_inertia_scale for r in model.rotor_inertia_kgm2),
         link_masses_kg=tuple(m * mass_scale for m in model.link_masses_kg),
         link_inertias_kgm2=tuple(i * mass_scale for i in model.link_inertias_kgm2),
         tool_mass_kg=model.tool_mass_kg * mass_scale,
@@ -255,7 +271,7 @@ def _mass_matrix(k: _Coefficients, t: tuple) -> list:
     m13 = m23 + d13
     m12 = m22 + d12 + d13
     m11 = k.d1 + m12 + d12 + d13
-    return [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
+    return [[m11 + k.r1, m12, m13], [m12, m22 + k.r2, m23], [m13, m23, m33 + k.r3]]
 
 
 def _bias(k: _Coefficients, t: tuple, w: tuple) -> list:

@@ -32,6 +32,9 @@ MAX_SOLVER_ITERATIONS = 300
 MAX_SEED = 2**63 - 1
 
 
+ROTOR_FIELDS = ("rotor_inertia_j1_kgm2", "rotor_inertia_j2_kgm2", "rotor_inertia_j3_kgm2")
+
+
 def _article(type_name: str) -> str:
     return f"{'an' if type_name[0] in 'aeiou' else 'a'} {type_name}"
 
@@ -87,7 +90,14 @@ class TrialParams:
     substeps: int = _param(10, f"physics substeps per 1 ms control tick (1 to {MAX_SUBSTEPS})")
     solver_iterations: int = _param(
         30, f"contact and joint solver iterations per substep (1 to {MAX_SOLVER_ITERATIONS})")
+    # the reflected rotor inertia (motor and gear, times the gear ratio squared) of each joint:
+    # docs/engines.md gives a real arm's values and the rule that scales them to this arm
+    rotor_inertia_j1_kgm2: float = _param(0.0, "joint 1's reflected rotor inertia (mujoco engine only)")
+    rotor_inertia_j2_kgm2: float = _param(0.0, "joint 2's reflected rotor inertia (mujoco engine only)")
+    rotor_inertia_j3_kgm2: float = _param(0.0, "joint 3's reflected rotor inertia (mujoco engine only)")
     model_mass_scale: float = _param(1.0, "the controller's believed masses and inertias over the true ones")
+    model_rotor_inertia_scale: float = _param(
+        1.0, "the controller's believed rotor inertias over the true ones (0: a model without rotors)")
     # safety: a real cell's envelope. A trial that leaves it ends 'diverged', its log kept.
     fault_limit_s: float = _param(0.02, "how long a controller fault may persist before the trial ends diverged")
     protective_stop_n: float = _param(
@@ -117,6 +127,10 @@ class TrialParams:
             raise ValueError(f"spec field controller must be one of {', '.join(CONTROLLER_IDS)}, got {self.controller!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"spec field engine must be one of {', '.join(ENGINES)}, got {self.engine!r}")
+        for name in ROTOR_FIELDS:
+            if self.engine == "chipmunk" and getattr(self, name) != 0:
+                raise ValueError(f"spec field {name} must be 0 on the chipmunk engine (it cannot model a rotor's "
+                                 f"reflected inertia), got {getattr(self, name)!r}")
         if self.scene not in SCENE_KINDS:
             raise ValueError(f"spec field scene must be one of {', '.join(SCENE_KINDS)}, got {self.scene!r}")
         for name in ("approach_mm", "speed_mps", "hold_s", "sensor_lowpass_hz", "model_mass_scale",
@@ -124,7 +138,7 @@ class TrialParams:
             if getattr(self, name) <= 0:
                 raise ValueError(f"spec field {name} must be > 0, got {getattr(self, name)!r}")
         for name in ("press_mm", "force_n", "switch_margin_mm", "env_stiffness_n_per_m", "env_damping_ratio",
-                     "env_mass_kg", "sensor_noise_n", "protective_stop_n"):
+                     "env_mass_kg", "sensor_noise_n", "protective_stop_n", *ROTOR_FIELDS, "model_rotor_inertia_scale"):
             if getattr(self, name) < 0:
                 raise ValueError(f"spec field {name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("sensor_adc_bits", "sensor_dac_bits"):
@@ -141,6 +155,10 @@ class TrialParams:
             least = 0 if name == "seed" else 1
             if not least <= getattr(self, name) <= most:
                 raise ValueError(f"spec field {name} must be from {least} to {most}, got {getattr(self, name)!r}")
+
+    @property
+    def rotor_inertia_kgm2(self) -> tuple[float, float, float]:
+        return tuple(getattr(self, name) for name in ROTOR_FIELDS)
 
     @property
     def trial_id(self) -> str:

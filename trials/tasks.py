@@ -73,9 +73,11 @@ def build(params: TrialParams) -> TrialSetup:
     start, end, force = (np.array(v, dtype=float) for v in kind.path(params, scene))
     # the switch follows the tool's leading point, whatever the scene: the task carries the tool's end
     task = dataclasses.replace(kind.task(params, scene), tool_outline=tool_outline(tool))
-    arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction))
+    arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction),
+                    rotor_inertia_kgm2=params.rotor_inertia_kgm2)
     arm_record = check_section("arm", dataclasses.asdict(arm))  # the contract's layout, for the model and the log
-    model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale)
+    model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale,
+                               rotor_inertia_scale=params.model_rotor_inertia_scale)
     noise = params.sensor_noise_n
     sensor = SensorParams(noise_std=(noise, noise, noise / 30), lowpass_hz=params.sensor_lowpass_hz,
                           adc_bits=params.sensor_adc_bits or None, dac_bits=params.sensor_dac_bits or None,

@@ -1,0 +1,123 @@
+"""The two engines against each other and against what each must obey: the same free motion, the
+same static press F = k x, MuJoCo's wrist reading against MuJoCo's own force/torque sensor, and
+MuJoCo's logs against the rigid-body dynamics of the logged arm with its rotor inertia."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from analysis.logs import read_trial
+from controllers.model import ArmModel, dynamics, ik
+from sim2d import ArmParams, JointFriction, Mount, PegScene, PhysicsParams, SensorParams, make_plant
+from trials.params import TrialParams
+from trials.runner import run_trial
+
+from momentum import balance
+
+FRICTIONLESS = ArmParams(friction=JointFriction(enabled=False))
+NOISELESS = SensorParams(noise_std=(0.0, 0.0, 0.0), lowpass_hz=None)
+OUT_OF_REACH = PegScene(entry_y_m=5.0)
+ENGINES = ("chipmunk", "mujoco")
+
+
+def model_of(arm: ArmParams) -> ArmModel:
+    return ArmModel.from_arm_record(dataclasses.asdict(arm))
+
+
+def free_motion(engine: str, arm: ArmParams = FRICTIONLESS) -> np.ndarray:
+    """2 s of a computed-torque law (the true model, 5 Hz, critically damped) along a smooth joint
+    path from rest, friction off, touching nothing: the joint angles at every tick. The arm is
+    open-loop unstable, so only a law keeps two engines' rounding from growing apart; what it
+    cannot hide is a difference in the dynamics."""
+    model, q0 = model_of(FRICTIONLESS), np.array([0.3, 1.2, -1.5])
+    plant = make_plant(arm, OUT_OF_REACH, q0, physics=PhysicsParams(engine=engine), sensor=NOISELESS)
+    amplitude, w, wn = np.array([0.2, 0.3, 0.4]), 2 * np.pi * np.array([0.5, 0.7, 1.1]), 2 * np.pi * 5
+    state, angles = plant.initial_state(), []
+    for k in range(2000):
+        t = k * 1e-3
+        q_r, qd_r = q0 + amplitude * (1 - np.cos(w * t)) / 2, amplitude * w * np.sin(w * t) / 2
+        qdd_r = amplitude * w**2 * np.cos(w * t) / 2
+        d = dynamics(model, state.q, state.qd)
+        state = plant.step(d.M @ (qdd_r + wn**2 * (q_r - state.q) + 2 * wn * (qd_r - state.qd)) + d.h + d.G)
+        angles.append(state.q)
+    return np.array(angles)
+
+
+def test_without_friction_or_contact_the_engines_move_the_arm_alike():
+    """Within 1e-4 rad over 2 s (6e-5 measured); a tool 10 % heavier on one engine gives 5e-3, a
+    rotor of 0.001 kg m^2 on the wrist 7e-4."""
+    chipmunk, mujoco = free_motion("chipmunk"), free_motion("mujoco")
+    assert np.ptp(chipmunk, axis=0).min() > 0.19  # it really moves
+    difference = np.abs(chipmunk - mujoco).max()
+    print(f"largest joint angle difference over 2 s: {difference:.2e} rad")
+    assert difference < 1e-4
+
+
+def pressed(engine: str, k: float, push_n: float):
+    """The peg pressed axially on the bore's bottom, mounted on ``k``, with ``push_n`` (tau = G + J^T w,
+    Z and theta held): the plant and its state once settled."""
+    scene = PegScene(clearance_mm=1.0, mount=Mount(stiffness_n_per_m=k))
+    model = model_of(FRICTIONLESS)
+    x = np.array([scene.bottom_y_m - 0.0002, scene.axis_z_m, 0.0])
+    plant = make_plant(FRICTIONLESS, scene, ik(model, x), physics=PhysicsParams(engine=engine), sensor=NOISELESS)
+    push = np.array([push_n, 0.0, 0.0])
+    hold, damping = np.array([0.0, 2000.0, 20.0]), np.array([60.0, 60.0, 0.5])
+    for _ in range(1500):
+        q, qd = plant.joint_state()
+        d = dynamics(model, q, qd)
+        state = plant.step(d.G + d.J.T @ (push + hold * (x - d.x) - damping * (d.J @ qd)))
+    return plant, state
+
+
+K_N_PER_M = 1e5
+
+
+@functools.cache
+def press(engine: str):
+    """``pressed`` at 40 N on 1e5 N/m, once per engine for the tests that read it."""
+    return pressed(engine, K_N_PER_M, 40.0)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_static_press_into_a_compliant_wall_gives_f_equals_k_x(engine):
+    """40 N on a bottom mounted on 1e5 N/m: the tool's depth into the undeformed surface is the
+    normal force over k, 0.4 mm, within 2 %, and the normal force is the push."""
+    _, state = press(engine)
+    k = K_N_PER_M
+    normal = -state.contact_wrench[0]
+    print(f"{engine}: F {normal:.4f} N, x {state.max_penetration_m * 1e3:.5f} mm, F / (k x) "
+          f"{normal / (k * state.max_penetration_m):.5f}")
+    assert state.n_contacts > 0 and normal == pytest.approx(40.0, abs=0.05)
+    assert state.max_penetration_m == pytest.approx(normal / k, rel=0.02)
+
+
+def test_the_wrist_reading_agrees_with_mujocos_own_force_torque_sensor():
+    """Pressed and at rest, the wrist wrench from the tool's momentum balance (the plant's reading,
+    before the sensor chain) equals what MuJoCo's force and torque sensors at the flange report."""
+    plant, state = press("mujoco")
+    own = plant.flange_sensor_wrench()
+    print(f"momentum balance {state.wrist_wrench_world}, MuJoCo's sensor {own}")
+    assert np.abs(state.wrist_wrench_world[:2]).max() > 30.0
+    np.testing.assert_allclose(state.wrist_wrench_world, own, rtol=1e-3, atol=1e-3)
+
+
+def test_mujoco_logs_obey_the_dynamics_of_the_arm_with_its_rotor_inertia(tmp_path):
+    """A plate pressed on a compliant wall on MuJoCo with rotor inertia on every joint, known to
+    the law's model: every contact tick's joint residual within 1 % of the torque (``momentum.py``,
+    whose model reads the logged arm with its rotor inertia), and free space to 1e-3."""
+    params = TrialParams(engine="mujoco", scene="plate", controller="hybrid_pf", tilt_deg=2.0, approach_mm=5.0,
+                         press_mm=2.0, hold_s=0.1, rotor_inertia_j1_kgm2=0.1, rotor_inertia_j2_kgm2=0.1,
+                         rotor_inertia_j3_kgm2=0.01)
+    assert run_trial(params, tmp_path, recording=False)["status"] == "ok"
+    log = read_trial(tmp_path / "trials" / f"{params.trial_id}.mcap")
+    assert log.metadata["arm"]["rotor_inertia_kgm2"] == [0.1, 0.1, 0.01]
+    relative, touching, force = balance(log)
+    print(f"{touching.sum()} contact ticks, worst {relative[touching].max():.4f}; free space worst "
+          f"{relative[~touching].max():.2e}; peak force {force.max():.1f} N")
+    assert touching.sum() > 200 and force.max() > 5.0
+    assert relative[touching].max() <= 0.01
+    assert relative[~touching].max() <= 1e-3
