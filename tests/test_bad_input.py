@@ -47,6 +47,8 @@ SPECS = {
     "slow.toml": b"[defaults]\nspeed_mps = 1e-5\n" + GRID.encode(),
     "substeps.toml": b"[defaults]\nsubsteps = 100000\n" + GRID.encode(),
     "engine.toml": b"[defaults]\nengine = 'bullet'\n" + GRID.encode(),
+    "rotor_negative.toml": b"[defaults]\nengine = 'mujoco'\nrotor_inertia_j2_kgm2 = -0.1\n" + GRID.encode(),
+    "rotor_chipmunk.toml": b"[defaults]\nrotor_inertia_j1_kgm2 = 0.1\n" + GRID.encode(),
     # 10^6 trials: refused from the axes' lengths, before one is expanded (which would take minutes)
     "million.toml": ("[defaults]\nscene = 'plate'\n" + GRID + "seed = [" + ", ".join(map(str, range(1000))) + "]\ntilt_deg = ["
                      + ", ".join(f"{t}.0" for t in range(1000)) + "]\n").encode(),
@@ -79,6 +81,9 @@ CASES = [
     ("spec-unread-gain", "run {spec:unread_gain.toml} --out {run}", "gains.kpf is not a gain of this controller"),
     ("spec-controller", "run {spec:pid.toml} --out {run}", "controller must be one of"),
     ("spec-engine", "run {spec:engine.toml} --out {run}", "spec field engine must be one of chipmunk, mujoco, got 'bullet'"),
+    ("spec-rotor-negative", "run {spec:rotor_negative.toml} --out {run}", "spec field rotor_inertia_j2_kgm2 must be >= 0, got -0.1"),
+    ("spec-rotor-chipmunk", "run {spec:rotor_chipmunk.toml} --out {run}",
+     "spec field rotor_inertia_j1_kgm2 must be 0 on the chipmunk engine (it cannot model a rotor's reflected inertia), got 0.1"),
     ("spec-gain-set", "run {spec:gain_set.toml} --out {run}", "gain_set 'tuned' is not defined"),
     ("spec-stop", "run {spec:stop.toml} --out {run}", "protective_stop_n must be >= 0, got -5.0"),
     ("spec-path", "run {spec:short_path.toml} --out {run}", "speed_mps 0.01 cannot be reached on a 2 mm path"),

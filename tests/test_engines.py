@@ -121,3 +121,38 @@ def test_mujoco_logs_obey_the_dynamics_of_the_arm_with_its_rotor_inertia(tmp_pat
     assert touching.sum() > 200 and force.max() > 5.0
     assert relative[touching].max() <= 0.01
     assert relative[~touching].max() <= 1e-3
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_the_brakes_stop_a_moving_arm_and_hold_it_against_gravity(engine):
+    """Swinging at about 1 rad/s, the drives cut and the brakes engaged: every joint at rest within
+    0.2 s and held there against gravity, its friction torque the whole holding torque."""
+    arm = ArmParams()
+    model = model_of(arm)
+    plant = make_plant(arm, OUT_OF_REACH, np.array([0.3, 1.2, -1.5]), physics=PhysicsParams(engine=engine),
+                       sensor=NOISELESS)
+    state = plant.initial_state()
+    for _ in range(150):
+        state = plant.step(dynamics(model, state.q, state.qd).G + np.array([30.0, 15.0, 1.0]))
+    assert np.abs(state.qd).max() > 0.5
+    plant.engage_brakes()
+    for _ in range(200):
+        state = plant.step(np.array([100.0, 50.0, 10.0]))  # ignored: the drives are cut
+    assert plant.braked and np.all(state.tau == 0.0)
+    assert np.abs(state.qd).max() < 1e-6
+    np.testing.assert_allclose(state.tau_friction, dynamics(model, state.q, np.zeros(3)).G, rtol=1e-3, atol=1e-3)
+
+
+def test_mujoco_refuses_a_surface_without_an_area():
+    class Flat(PegScene):
+        def polygons(self):
+            return {"sliver": [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)]}
+
+    with pytest.raises(ValueError, match="scene surface 'sliver' must be a counter-clockwise polygon with an area"):
+        make_plant(FRICTIONLESS, Flat(), np.zeros(3), physics=PhysicsParams(engine="mujoco"))
+
+
+def test_chipmunk_refuses_rotor_inertia():
+    arm = dataclasses.replace(FRICTIONLESS, rotor_inertia_kgm2=(0.0, 0.1, 0.0))
+    with pytest.raises(ValueError, match=r"arm.rotor_inertia_kgm2\[1\] must be 0 on the chipmunk engine"):
+        make_plant(arm, OUT_OF_REACH, np.zeros(3))

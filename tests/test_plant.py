@@ -55,17 +55,20 @@ def test_gravity_compensation_from_the_model_holds_the_arm_still(q0):
     assert drift_m < 1e-4, f"TCP drifted {drift_m * 1e3:.3f} mm in 2 s"
 
 
+@pytest.mark.parametrize("engine", ["chipmunk", "mujoco"])
 @pytest.mark.parametrize("joint", [0, 1, 2])
-def test_stiction_holds_a_joint_below_the_coulomb_torque_and_not_above(joint):
+def test_stiction_holds_a_joint_below_the_coulomb_torque_and_not_above(joint, engine):
     """G plus 0.8 x the Coulomb level on one joint: it stays put. 1.2 x: it slides, and the logged
-    friction torque opposes the motion with the Coulomb plus viscous magnitude."""
+    friction torque opposes the motion with the Coulomb plus viscous magnitude. On both engines
+    (MuJoCo's friction loss with its default reference, 0.02 s and no noslip, creeps at 1-7 mrad/s
+    here: benchmarks/joint_friction.py)."""
     arm = ArmParams()
     model = model_of(arm)
     q0 = np.array([0.3, 1.2, -1.5])
     coulomb = arm.friction.coulomb_nm[joint]
     moved = {}
     for factor in (0.8, 1.2):
-        plant = make_plant(arm, OUT_OF_REACH, q0)
+        plant = make_plant(arm, OUT_OF_REACH, q0, physics=PhysicsParams(engine=engine))
         extra = np.zeros(3)
         extra[joint] = factor * coulomb
         for _ in range(500):
