@@ -28,9 +28,9 @@ from trials.tasks import build
 ROUNDS, TICKS_PER_ROUND = 15, 200
 
 
-def pressed_peg() -> tuple[ChipmunkPlant, np.ndarray]:
+def pressed_peg(engine: str = "chipmunk") -> tuple[ChipmunkPlant, np.ndarray]:
     """A peg 20 mm inside a 0.5 mm-clearance bore, pressed down and forward: in contact."""
-    setup = build(TrialParams(clearance_mm=0.5))
+    setup = build(TrialParams(clearance_mm=0.5, engine=engine))
     arm, scene = setup.arm, setup.scene
     model = ArmModel.from_arm_record(dataclasses.asdict(arm))
     q0 = ik(model, np.array([scene.entry_y_m + 0.02, scene.axis_z_m - 0.0002, 0.0]))

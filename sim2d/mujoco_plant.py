@@ -164,14 +164,11 @@ class MujocoPlant:
         self.data = mujoco.MjData(m)
         self._tool = m.body("tool").id
         self._root = int(m.body_rootid[self._tool])
-        self._tool_geoms = np.zeros(m.ngeom, dtype=bool)
-        self._tool_geoms[m.geom_bodyid == self._tool] = True
+        self._tool_geoms = (m.geom_bodyid == self._tool).tolist()
         # per geom, where its surface's (y, z) deflection is in qpos (a rigid surface's: none)
-        self._deflection_at = np.full(m.ngeom, -1)
-        for g in range(m.ngeom):
-            body = int(m.geom_bodyid[g])
-            if body != self._tool and m.body_jntnum[body] == 2:
-                self._deflection_at[g] = m.jnt_qposadr[m.body_jntadr[body]]
+        self._deflection_at = [int(m.jnt_qposadr[m.body_jntadr[body]]) if body != self._tool and m.body_jntnum[body] == 2
+                               else -1 for body in m.geom_bodyid.tolist()]
+        self._compliant = not scene.mount.rigid
         self._coulomb = m.dof_frictionloss[:N_JOINTS].copy()
         self._damping = m.dof_damping[:N_JOINTS].copy()
         self._brakes = False
@@ -299,7 +296,7 @@ class MujocoPlant:
             if d.nf:  # the friction-loss rows, in the order of their dofs
                 friction += d.efc_force[d.ne:first]
             if d.ncon:  # contact rows follow the limits'; their efc_pos is the signed distance
-                overlap = max(overlap, -float(d.efc_pos[first + d.nl:].min()))
+                overlap = max(overlap, -min(d.efc_pos[first + d.nl:].tolist()))
         if external_wrench is not None:
             d.xfrc_applied[tool] = 0.0
         self.t += self.physics.dt
@@ -317,17 +314,17 @@ class MujocoPlant:
         """How far a compliant surface the tool touches has given way along the contact normal at
         the tick's end (m; the largest over the contacts): its modelled deformation."""
         d = self.data
-        if not d.ncon:
+        if not d.ncon or not self._compliant:
             return 0.0
         contact = d.contact
-        frame, geoms = contact.frame, contact.geom
-        from_tool = self._tool_geoms[geoms[:, 0]]
-        normal = np.where(from_tool[:, None], frame[:, 1:3], -frame[:, 1:3])  # from the tool into the surface
-        at = self._deflection_at[np.where(from_tool, geoms[:, 1], geoms[:, 0])]
-        if not (at >= 0).any():
-            return 0.0
-        deflection = np.where((at >= 0)[:, None], d.qpos[np.stack([at, at + 1], axis=1).clip(0)], 0.0)
-        return float(np.max(np.sum(deflection * normal, axis=1)))
+        qpos, tool_geoms, deflection_at = d.qpos, self._tool_geoms, self._deflection_at
+        deepest = 0.0
+        for (g0, g1), (_, ny, nz) in zip(contact.geom.tolist(), contact.frame[:, :3].tolist()):
+            surface, sign = (g1, 1.0) if tool_geoms[g0] else (g0, -1.0)  # the normal from the tool into it
+            at = deflection_at[surface]
+            if at >= 0:
+                deepest = max(deepest, sign * (qpos[at] * ny + qpos[at + 1] * nz))
+        return deepest
 
     def _observe(self, overlap: float) -> PlantState:
         """The tick's readings from the substeps' records: the mean contact wrench (moment about the
@@ -336,9 +333,10 @@ class MujocoPlant:
         q, qd = d.qpos[:N_JOINTS].copy(), d.qvel[:N_JOINTS].copy()
         points, angle = self._points()
         tcp = points[-1]
-        ext, com = self._ext, self._com
-        fy, fz = math.fsum(ext[:, 4]) / n, math.fsum(ext[:, 5]) / n
-        moment_origin = math.fsum(ext[:, 0] + com[:, 1] * ext[:, 5] - com[:, 2] * ext[:, 4]) / n
+        mx, _, _, _, ey, ez = self._ext.T.tolist()
+        _, cy, cz = self._com.T.tolist()
+        fy, fz = math.fsum(ey) / n, math.fsum(ez) / n
+        moment_origin = math.fsum(m + y * f_z - z * f_y for m, y, z, f_y, f_z in zip(mx, cy, cz, ey, ez)) / n
         contact = [fy, fz, moment_origin - (tcp[0] * fz - tcp[1] * fy)]
         cos, sin = math.cos(angle), math.sin(angle)
         before, self._tool_motion = self._tool_motion, self._tool_motion_now()
