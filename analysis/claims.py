@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 import polars as pl
 
-from contract.vocabulary import (CALIBRATED, JR3_RANGE, NOT_APPLICABLE, NOT_REPRODUCED, NOT_TESTED,
+from contract.vocabulary import (CALIBRATED, ENGINES, JR3_RANGE, NOT_APPLICABLE, NOT_REPRODUCED, NOT_TESTED,
                                  PARTLY, REPRODUCED, VERDICTS)
 
 from .metrics import ALIGNED_DEG
@@ -104,6 +104,7 @@ PAPER_LAWS = ("implicit", PAPER_IMPEDANCE, "hybrid_impedance")
 
 ENVIRONMENT_AXIS = "env_stiffness_n_per_m"
 GAINS_AXIS = "gain_set"
+ENGINE_AXIS = "engine"
 
 VERDICT_RULES = {
     "comparison": "reproduced if the claimed relation holds in every comparison (one per matched "
@@ -877,7 +878,7 @@ def _strip_axis(frame: pl.DataFrame, axis: str) -> pl.DataFrame:
 
 @dataclass(frozen=True)
 class Group:
-    axis: str  # ENVIRONMENT_AXIS or GAINS_AXIS
+    axis: str  # ENVIRONMENT_AXIS, GAINS_AXIS or ENGINE_AXIS
     value: object
     headline: bool  # the group of the run's unlabelled trials
     trials: int
@@ -886,11 +887,13 @@ class Group:
     def name(self) -> str:
         if self.axis == ENVIRONMENT_AXIS:
             return "rigid" if self.value == 0 else f"{self.value:.0e} N/m".replace("e+0", "e")
+        if self.axis == ENGINE_AXIS:
+            return str(self.value)
         return f"gains: {self.value}"
 
 
 def groups(metrics: pl.DataFrame, axis: str) -> list[tuple[Group, pl.DataFrame]]:
-    """The run split along ``axis`` (environment stiffness or gain set): each value's trials, that
+    """The run split along ``axis`` (environment stiffness, gain set or engine): each value's trials, that
     axis stripped from their labels; a value none of whose trials is then nominal is left out.
     Groups are ordered by value (environment: stiffest last, rigid at the end); the headline group
     is that of the run's unlabelled trials."""
@@ -900,6 +903,8 @@ def groups(metrics: pl.DataFrame, axis: str) -> list[tuple[Group, pl.DataFrame]]
     headline = set(nominal(metrics)[axis].unique().to_list())
     if axis == ENVIRONMENT_AXIS:
         values.sort(key=lambda v: math.inf if v == 0 else v)
+    elif axis == ENGINE_AXIS:
+        values.sort(key=lambda v: (ENGINES.index(v) if v in ENGINES else len(ENGINES), v))
     else:
         values.sort(key=lambda v: (v != "default", v))
     out = []
@@ -927,6 +932,13 @@ def claims_by_group(metrics: pl.DataFrame, axis: str) -> list[tuple[Group, pl.Da
     if len(split) < 2:
         return []
     return [(group, claims_table(frame)) for group, frame in split]
+
+
+def engine_dependent(tables: list[tuple[Group, pl.DataFrame]]) -> list[str]:
+    """The claims whose verdict differs between the engines' columns (``claims_by_group`` on
+    ``ENGINE_AXIS``): a verdict the physics engine decides, not the law or the paper alone."""
+    return [claim.key for claim in CLAIMS
+            if len({t.filter(pl.col("key") == claim.key)["verdict"].item() for _, t in tables}) > 1]
 
 
 def holds_over(tables: list[tuple[Group, pl.DataFrame]]) -> dict[str, str]:

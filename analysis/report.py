@@ -31,8 +31,8 @@ import polars as pl
 from contract.files import read_parquet, write_atomically
 
 from . import figures, naming, studies
-from .claims import (CALIBRATED, ENVIRONMENT_AXIS, GAINS_AXIS, NOT_APPLICABLE, NOT_TESTED, TESTS,
-                     VERDICT_RULES, claims_by_group, claims_table, holds_over, tally)
+from .claims import (CALIBRATED, ENGINE_AXIS, ENVIRONMENT_AXIS, GAINS_AXIS, NOT_APPLICABLE, NOT_TESTED, TESTS,
+                     VERDICT_RULES, claims_by_group, claims_table, engine_dependent, holds_over, tally)
 from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
                        render_markdown, table)
 from .selection import figure_trials, nominal, ordered
@@ -144,6 +144,12 @@ def claims_blocks(claims: pl.DataFrame, metrics: pl.DataFrame) -> list[Block]:
     for axis, title in ((ENVIRONMENT_AXIS, "Claims x environment stiffness"),
                         (GAINS_AXIS, "Claims x gain set")):
         blocks += group_blocks(claims_by_group(metrics, axis), title)
+    by_engine = claims_by_group(metrics, ENGINE_AXIS)
+    if by_engine:
+        dependent = engine_dependent(by_engine)
+        blocks.insert(1, p(f"Engine-dependent verdicts (they differ between {', '.join(g.name for g, _ in by_engine)}): "
+                           f"{', '.join(dependent) if dependent else 'none'}."))
+        blocks += group_blocks(by_engine, "Claims x engine")
     evidence = []
     for r in claims.iter_rows(named=True):
         if r["details"]:

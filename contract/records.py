@@ -214,6 +214,9 @@ def _from_version_2(record: dict) -> dict:
     arm = record.get("arm")
     if isinstance(arm, dict) and "rotor_inertia_kgm2" not in arm:  # and modelled no rotors
         out["arm"] = {**arm, "rotor_inertia_kgm2": [0.0, 0.0, 0.0]}
+    params = record.get("params")
+    if isinstance(params, dict) and "engine" not in params:
+        out["params"] = {**params, "engine": "chipmunk"}
     return out
 
 

@@ -79,8 +79,9 @@ def test_a_version_2_record_ran_on_chipmunk_without_rotors(record):
     old = copy.deepcopy(record)
     old["schema_version"] = 2
     old["physics"] = {"dt": 0.001, "substeps": 10, "iterations": 30, "collision_slop_m": 1e-7}
-    del old["software"]["engine"], old["arm"]["rotor_inertia_kgm2"]
+    del old["software"]["engine"], old["arm"]["rotor_inertia_kgm2"], old["params"]["engine"]
     adapted = records.adapt(old)
+    assert adapted["params"]["engine"] == "chipmunk"
     assert adapted["physics"] == {"engine": "chipmunk", "version": old["software"]["pymunk"], "dt": 0.001,
                                   "substeps": 10, "solver": {"iterations": 30, "collision_slop_m": 1e-7}}
     assert adapted["software"]["engine"] == f"chipmunk {old['software']['pymunk']}"
@@ -91,6 +92,10 @@ def test_a_version_2_record_ran_on_chipmunk_without_rotors(record):
 
 def test_the_record_names_the_engine_that_ran(record):
     assert record["physics"]["engine"] == "chipmunk" and record["software"]["engine"].startswith("chipmunk ")
+    setup = build(TrialParams(engine="mujoco"))
+    mujoco = trial_metadata(setup, make_controller(setup).gains)
+    assert mujoco["physics"]["engine"] == "mujoco" and mujoco["software"]["engine"] == f"mujoco {mujoco['physics']['version']}"
+    assert mujoco["physics"]["solver"]["cone"] == "elliptic"
 
 
 def test_a_record_of_an_unknown_version_is_refused(record):

@@ -65,7 +65,7 @@ def metadata(trial_id: str, scene: str, controller: str, n: int, **extra) -> dic
               "gains": {}, "label": ""}
     record = {**real, "trial_id": trial_id, "params": params, "scene": {**real["scene"], **scene_record},
               "trajectory": {**real["trajectory"], **trajectory}, "task": {**real["task"], **task},
-              "software": {"forcelab": "test"}, **extra}
+              "software": {"forcelab": "test", "engine": "chipmunk 7.3.1"}, **extra}
     return check_trial_record(record)
 
 
@@ -584,6 +584,22 @@ def test_a_larger_relation_must_hold_beyond_the_seeds_spread(implicit, expected)
     result = verdict(table_of(rows), "implicit_vs_impedance")
     assert result["verdict"] == expected
     assert "[19 N, 21 N; 5 seeds]" in result["details"][0]
+
+
+def test_claims_are_evaluated_per_engine_and_a_verdict_that_differs_is_engine_dependent():
+    def grid(engine: str, implicit_n: float) -> list[dict]:
+        return [{**r, "engine": engine, "label": f"engine{engine}"}
+                for r in peg_pairs((implicit_n,) * 4, (20,) * 4, "peak_contact_force_n")]
+
+    frame = table_of(grid("mujoco", 20) + grid("chipmunk", 30))
+    tables = C.claims_by_group(frame, C.ENGINE_AXIS)
+    assert [(g.name, g.trials) for g, _ in tables] == [("chipmunk", 8), ("mujoco", 8)]
+    verdicts = [t.filter(pl.col("key") == "implicit_vs_impedance")["verdict"].item() for _, t in tables]
+    assert verdicts == [C.REPRODUCED, C.NOT_REPRODUCED]
+    assert "implicit_vs_impedance" in C.engine_dependent(tables)
+    same = C.claims_by_group(table_of(grid("mujoco", 30) + grid("chipmunk", 30)), C.ENGINE_AXIS)
+    assert "implicit_vs_impedance" not in C.engine_dependent(same)
+    assert C.holds_over(same)["implicit_vs_impedance"] == "reproduced at every tested value (chipmunk, mujoco)"
 
 
 def test_claims_are_evaluated_per_environment_stiffness_with_the_nominal_one_the_headline():
