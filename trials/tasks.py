@@ -13,7 +13,7 @@ import numpy as np
 
 import controllers as C
 from controllers.model import ik
-from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams, tool_outline
+from sim2d import ArmParams, JointFriction, Mount, PhysicsParams, SensorParams, check_buildable, tool_outline
 from contract.records import check_section
 
 from .params import MAX_TRIAL_S, TrialParams
@@ -73,14 +73,17 @@ def build(params: TrialParams) -> TrialSetup:
     start, end, force = (np.array(v, dtype=float) for v in kind.path(params, scene))
     # the switch follows the tool's leading point, whatever the scene: the task carries the tool's end
     task = dataclasses.replace(kind.task(params, scene), tool_outline=tool_outline(tool))
-    arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction))
+    arm = ArmParams(tool=tool, friction=JointFriction(enabled=params.friction),
+                    rotor_inertia_kgm2=params.rotor_inertia_kgm2)
     arm_record = check_section("arm", dataclasses.asdict(arm))  # the contract's layout, for the model and the log
-    model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale)
+    model = C.with_model_error(C.ArmModel.from_arm_record(arm_record), mass_scale=params.model_mass_scale,
+                               rotor_inertia_scale=params.model_rotor_inertia_scale)
     noise = params.sensor_noise_n
     sensor = SensorParams(noise_std=(noise, noise, noise / 30), lowpass_hz=params.sensor_lowpass_hz,
                           adc_bits=params.sensor_adc_bits or None, dac_bits=params.sensor_dac_bits or None,
                           delay_ticks=params.sensor_delay_ticks)
-    physics = PhysicsParams(substeps=params.substeps, iterations=params.solver_iterations)
+    physics = PhysicsParams(substeps=params.substeps, iterations=params.solver_iterations, engine=params.engine)
+    check_buildable(arm, scene, physics)
     C.make_controller(params.controller, model, task, physics.dt, params.gains)  # validates the gains
     distance = float(np.linalg.norm(end - start))
     duration = cruise_duration(distance, params.speed_mps, RAMP_S) + params.hold_s
