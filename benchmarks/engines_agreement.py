@@ -1,6 +1,6 @@
 """Per condition and law, whether the two engines agree on success and the ratio of their peak
 contact forces (mujoco over chipmunk), from a run directory's metrics.parquet with trials on both
-engines (the ``engines`` preset, or any spec with an ``engine`` axis). Prints ``name value unit``
+engines (any spec with an ``engine`` axis). Prints ``name value unit``
 lines, the pairs' medians over seeds, then the totals.
 Run: ``python benchmarks/engines_agreement.py RUNDIR`` (after ``forcelab report RUNDIR``).
 """
