@@ -33,10 +33,10 @@ import pymunk
 
 from . import chipmunk as cp
 from .arm import N_JOINTS, ArmParams
-from .plant import PhysicsParams, PlantState, check_plant_inputs
+from .plant import PhysicsParams, PlantState, check_plant_inputs, resting_state
 from .scenes import Mount, Scene, surface_origin
 from .sensor import SensorParams, WristSensor
-from .tool import Disc, in_sensor_frame, resting_wrist_wrench, tool_collision_shapes, wrist_wrench
+from .tool import Disc, in_sensor_frame, tool_collision_shapes, wrist_wrench
 
 # A torque source as a rotary spring: torque = K (rest - q); with K this small, the change of q
 # within one tick alters the torque by ~1e-11 N m.
@@ -273,17 +273,9 @@ class ChipmunkPlant:
         return np.array([y3 + reach * math.cos(a3), z3 + reach * math.sin(a3), a3])
 
     def initial_state(self) -> PlantState:
-        """The state at t = 0, before any torque: the arm held at rest (by its brakes), so the wrist
-        feels the tool's weight, plus the sensor's bias and noise."""
+        """The state at t = 0: ``resting_state``."""
         q, qd = self.joint_state()
-        theta = float(q.sum())
-        wrist = resting_wrist_wrench(self.arm, theta)
-        reported, saturated = self.sensor.read(in_sensor_frame(wrist, math.cos(theta), math.sin(theta)))
-        return PlantState(
-            t=self.t, q=q, qd=qd, tau=self._tau, tau_friction=np.zeros(N_JOINTS), ee=self.tcp_pose(),
-            contact_wrench=np.zeros(3), wrist_wrench_world=np.array(wrist), wrench_sensor=reported,
-            sensor_saturated=saturated, n_contacts=0, max_penetration_m=0.0,
-        )
+        return resting_state(self.arm, self.sensor, self.t, q, qd, self._tau, self.tcp_pose())
 
     # --- stepping ----------------------------------------------------------------------------
 

@@ -34,10 +34,10 @@ import mujoco
 import numpy as np
 
 from .arm import N_JOINTS, ArmParams
-from .plant import PhysicsParams, PlantState, check_plant_inputs
+from .plant import PhysicsParams, PlantState, check_plant_inputs, resting_state
 from .scenes import Scene, surface_origin
 from .sensor import SensorParams, WristSensor
-from .tool import Disc, in_sensor_frame, resting_wrist_wrench, tool_collision_shapes, wrist_wrench
+from .tool import Disc, in_sensor_frame, tool_collision_shapes, wrist_wrench
 
 VERSION = "4.1.0"
 if mujoco.__version__ != VERSION:
@@ -232,17 +232,9 @@ class MujocoPlant:
         return vy, vz, omega
 
     def initial_state(self) -> PlantState:
-        """The state at t = 0, before any torque: the arm held at rest (by its brakes), so the wrist
-        feels the tool's weight, plus the sensor's bias and noise."""
+        """The state at t = 0: ``resting_state``."""
         q, qd = self.joint_state()
-        theta = float(q.sum())
-        wrist = resting_wrist_wrench(self.arm, theta)
-        reported, saturated = self.sensor.read(in_sensor_frame(wrist, math.cos(theta), math.sin(theta)))
-        return PlantState(
-            t=self.t, q=q, qd=qd, tau=self._tau, tau_friction=np.zeros(N_JOINTS), ee=self.tcp_pose(),
-            contact_wrench=np.zeros(3), wrist_wrench_world=np.array(wrist), wrench_sensor=reported,
-            sensor_saturated=saturated, n_contacts=0, max_penetration_m=0.0,
-        )
+        return resting_state(self.arm, self.sensor, self.t, q, qd, self._tau, self.tcp_pose())
 
     # --- stepping ----------------------------------------------------------------------------
 

@@ -23,7 +23,8 @@ from contract.vocabulary import ENGINES
 
 from .arm import N_JOINTS, ArmParams
 from .scenes import Scene
-from .sensor import SensorParams
+from .sensor import SensorParams, WristSensor
+from .tool import in_sensor_frame, resting_wrist_wrench
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,20 @@ class Plant(Protocol):
 
     def energy(self) -> float:
         """Kinetic plus gravitational potential energy of the arm (J), its rotors' included."""
+
+
+def resting_state(arm: ArmParams, sensor: WristSensor, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                  ee: np.ndarray) -> PlantState:
+    """The state at t = 0, before any torque, on either engine: the arm held at rest (by its
+    brakes), so the wrist feels the tool's weight, plus the sensor's bias and noise."""
+    theta = float(q.sum())
+    wrist = resting_wrist_wrench(arm, theta)
+    reported, saturated = sensor.read(in_sensor_frame(wrist, math.cos(theta), math.sin(theta)))
+    return PlantState(
+        t=t, q=q, qd=qd, tau=tau, tau_friction=np.zeros(N_JOINTS), ee=ee,
+        contact_wrench=np.zeros(3), wrist_wrench_world=np.array(wrist), wrench_sensor=reported,
+        sensor_saturated=saturated, n_contacts=0, max_penetration_m=0.0,
+    )
 
 
 def check_plant_inputs(arm: ArmParams, scene: Scene, q0) -> np.ndarray:
