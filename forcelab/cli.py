@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from trials.errors import BadInput
-from trials.params import FIELD_HELP, TrialParams
+from trials.params import FIELD_HELP, TrialParams, field_type
 from trials.spec import GRID_LIMIT, PRESETS
 
 EXIT_OK, EXIT_TRIAL_ERRORS, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -163,9 +163,9 @@ def _parser() -> argparse.ArgumentParser:
     for f in dataclasses.fields(TrialParams):
         if f.name in ("gains", "label", "gain_set"):  # gain sets live in specs
             continue
-        kind = {"bool": _boolean, "int": int, "float": float, "str": str}[f.type if isinstance(f.type, str) else f.type.__name__]
+        kind = {"bool": _boolean, "int": int, "float": float, "str": str}[field_type(f)]
         trial.add_argument(f"--{f.name.replace('_', '-')}", dest=f.name, type=kind, default=None,
-                           help=f"{FIELD_HELP[f.name]} (default {f.default!r})")
+                           help=FIELD_HELP[f.name] + ("" if f.default is None else f" (default {f.default!r})"))
     trial.add_argument("--gains", dest="gains", type=_gains, default=None,
                        help='gain overrides as JSON, e.g. \'{"kd_compliant": [100, 100, 1]}\'')
     trial.add_argument("--recordings", action=_EitherFlag, default=True,

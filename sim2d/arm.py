@@ -188,5 +188,18 @@ class ArmParams:
     def with_tool(self, tool: ToolParams) -> "ArmParams":
         return replace(self, tool=tool)
 
+
+#: A real arm's reflected rotor inertia (kg m^2) at a joint whose drive is rated at
+#: REFERENCE_JOINT_NM: MuJoCo Menagerie's Universal Robots UR5e model gives armature 0.1 kg m^2 on
+#: its joints, the big ones rated 150 N m, as this arm's joint 1 (docs/engines.md).
+REFERENCE_ROTOR_INERTIA_KGM2 = 0.1
+REFERENCE_JOINT_NM = 150.0
+
+
+def arm_size_rotor_inertia_kgm2(tau_max_nm: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Each joint's reflected rotor inertia for an arm of this size: it goes with the peak torque
+    the joint's drive is sized for (the same motor family and gear ratio as the reference's)."""
+    return tuple(REFERENCE_ROTOR_INERTIA_KGM2 * t / REFERENCE_JOINT_NM for t in tau_max_nm)
+
     def with_friction(self, enabled: bool) -> "ArmParams":
         return replace(self, friction=replace(self.friction, enabled=enabled))

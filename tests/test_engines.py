@@ -15,6 +15,7 @@ from controllers.model import ArmModel, dynamics, ik
 from sim2d import ArmParams, JointFriction, Mount, PegScene, PhysicsParams, SensorParams, make_plant
 from trials.params import TrialParams
 from trials.runner import run_trial
+from trials.tasks import build
 
 from momentum import balance
 
@@ -156,3 +157,16 @@ def test_chipmunk_refuses_rotor_inertia():
     arm = dataclasses.replace(FRICTIONLESS, rotor_inertia_kgm2=(0.0, 0.1, 0.0))
     with pytest.raises(ValueError, match=r"arm.rotor_inertia_kgm2\[1\] must be 0 on the chipmunk engine"):
         make_plant(arm, OUT_OF_REACH, np.zeros(3))
+
+
+def test_unset_rotor_inertia_is_the_engines_default_and_the_model_knows_it():
+    """Unset, the rotor fields are 0 on chipmunk and a real arm's scaled to this arm's joints on
+    mujoco (0.1 kg m^2 at a 150 N m joint, in proportion to each joint's rated torque), which the
+    plant and the believed model both carry; a value a spec sets wins."""
+    assert TrialParams().rotor_inertia_kgm2 == (0.0, 0.0, 0.0)
+    real = TrialParams(engine="mujoco")
+    np.testing.assert_allclose(real.rotor_inertia_kgm2, (0.1, 0.1 * 80 / 150, 0.1 * 20 / 150), rtol=1e-12)
+    setup = build(real)
+    assert setup.arm.rotor_inertia_kgm2 == real.rotor_inertia_kgm2
+    assert setup.model.rotor_inertia_kgm2 == real.rotor_inertia_kgm2
+    assert TrialParams(engine="mujoco", rotor_inertia_j2_kgm2=0.0).rotor_inertia_kgm2[1] == 0.0

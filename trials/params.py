@@ -43,6 +43,25 @@ def _param(default, help: str, **kw):
     return field(default=default, metadata={"help": help}, **kw)
 
 
+_ROTOR_DEFAULT = "(unset: 0 on chipmunk, which cannot model a rotor; a real arm's of this size on mujoco)"
+
+
+def default_rotor_inertia_kgm2(engine: str) -> tuple[float, float, float]:
+    """The rotor fields' value when a spec leaves them unset: none on chipmunk (it cannot model a
+    rotor), on mujoco a real arm's scaled to this arm's joints (``sim2d.arm``, docs/engines.md)."""
+    if engine != "mujoco":
+        return (0.0, 0.0, 0.0)
+    from sim2d.arm import ArmParams, arm_size_rotor_inertia_kgm2  # the plant's data, on demand
+
+    return arm_size_rotor_inertia_kgm2(ArmParams().tau_max_nm)
+
+
+def field_type(f) -> str:
+    """A field's type name from its annotation's text; an optional field (``float | None``) is
+    resolved in ``__post_init__``, so it is of its type."""
+    return f.type.removesuffix(" | None") if isinstance(f.type, str) else f.type.__name__
+
+
 @dataclass(frozen=True)
 class TrialParams:
     controller: str = _param("impedance_inner", "the control law (a controller id)")
@@ -90,11 +109,11 @@ class TrialParams:
     substeps: int = _param(10, f"physics substeps per 1 ms control tick (1 to {MAX_SUBSTEPS})")
     solver_iterations: int = _param(
         30, f"contact and joint solver iterations per substep (1 to {MAX_SOLVER_ITERATIONS})")
-    # the reflected rotor inertia (motor and gear, times the gear ratio squared) of each joint:
-    # docs/engines.md gives a real arm's values and the rule that scales them to this arm
-    rotor_inertia_j1_kgm2: float = _param(0.0, "joint 1's reflected rotor inertia (mujoco engine only)")
-    rotor_inertia_j2_kgm2: float = _param(0.0, "joint 2's reflected rotor inertia (mujoco engine only)")
-    rotor_inertia_j3_kgm2: float = _param(0.0, "joint 3's reflected rotor inertia (mujoco engine only)")
+    # the reflected rotor inertia (motor and gear, times the gear ratio squared) of each joint;
+    # unset, the engine's default (``default_rotor_inertia_kgm2``)
+    rotor_inertia_j1_kgm2: float | None = _param(None, f"joint 1's reflected rotor inertia {_ROTOR_DEFAULT}")
+    rotor_inertia_j2_kgm2: float | None = _param(None, f"joint 2's reflected rotor inertia {_ROTOR_DEFAULT}")
+    rotor_inertia_j3_kgm2: float | None = _param(None, f"joint 3's reflected rotor inertia {_ROTOR_DEFAULT}")
     model_mass_scale: float = _param(1.0, "the controller's believed masses and inertias over the true ones")
     model_rotor_inertia_scale: float = _param(
         1.0, "the controller's believed rotor inertias over the true ones (0: a model without rotors)")
@@ -109,13 +128,16 @@ class TrialParams:
     label: str = _param("", "set by the grid from the axes beyond scene/clearance/tilt/controller/seed")
 
     def __post_init__(self) -> None:
+        for name, value in zip(ROTOR_FIELDS, default_rotor_inertia_kgm2(self.engine)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name == "gains":
                 if not isinstance(value, dict):
                     raise ValueError(f"spec field gains must be a table of gain names, got {value!r}")
                 continue
-            expected = f.type if isinstance(f.type, type) else {"str": str, "int": int, "float": float, "bool": bool}[f.type]
+            expected = {"str": str, "int": int, "float": float, "bool": bool}[field_type(f)]
             if expected is float and isinstance(value, int) and not isinstance(value, bool):
                 object.__setattr__(self, f.name, float(value))
                 value = float(value)

@@ -20,7 +20,7 @@ from pathlib import Path
 from contract.files import INDEX, LOCK, MCAP_SUFFIX, PARTIAL_SUFFIX, RRD_SUFFIX, TRIALS, write_atomically
 
 from .errors import BadInput
-from .params import TrialParams
+from .params import TrialParams, field_type
 from .pool import alive
 
 
@@ -88,7 +88,7 @@ def index_schema():
     import polars as pl
 
     types = {"str": pl.Utf8, "int": pl.Int64, "float": pl.Float64, "bool": pl.Boolean, "dict": pl.Utf8}
-    fields = {f.name: f.type for f in dataclasses.fields(TrialParams)}  # annotations as text
+    fields = {f.name: field_type(f) for f in dataclasses.fields(TrialParams)}
     fields.update((name, kind.__name__) for name, kind in RESULT_FIELDS.items())
     return pl.Schema({name: types[kind] for name, kind in fields.items()})
 
