@@ -846,7 +846,9 @@ def evaluate_claim(claim: Claim, metrics: pl.DataFrame) -> Result:
 
 
 def claims_table(metrics: pl.DataFrame) -> pl.DataFrame:
-    """One row per claim (columns ``CLAIM_COLUMNS``), verdicts computed from ``metrics``."""
+    """One row per claim (columns ``CLAIM_COLUMNS``), verdicts computed from ``metrics`` as its
+    headline reads them (``headline_trials``)."""
+    metrics = headline_trials(metrics)
     rows = []
     for claim in CLAIMS:
         result = evaluate_claim(claim, metrics)
@@ -869,11 +871,29 @@ def tally(claims: pl.DataFrame) -> dict[str, int]:
 
 # --- the same claims per environment and per gain set ----------------------------------------------
 
-def _strip_axis(frame: pl.DataFrame, axis: str) -> pl.DataFrame:
-    """The frame with ``axis`` taken out of every label: its trials count as nominal there."""
+def _strip_axis(frame: pl.DataFrame, axis: str, values: set | None = None) -> pl.DataFrame:
+    """The frame with ``axis`` taken out of the labels (of the trials at ``values`` of it; None:
+    all): they count as nominal in it."""
     labels = ["-".join(f for f in label_axes(label) if not f.startswith(axis))
-              for label in frame["label"].fill_null("").to_list()]
+              if values is None or value in values else label
+              for label, value in zip(frame["label"].fill_null("").to_list(), frame[axis].to_list())]
     return frame.with_columns(pl.Series("label", labels, dtype=pl.Utf8))
+
+
+def headline_trials(metrics: pl.DataFrame) -> pl.DataFrame:
+    """The trials as the run's own claims table reads them: a trial labelled by the environment
+    stiffness or the engine at the run's headline value of it counts as if that axis were not in
+    its label, so that the whole-run table is the headline column of that axis' table (friction
+    pairs run on a grid that names the stiffness are matched at the headline stiffness too). The
+    headline value is the unlabelled trials'; where every trial names the engine, the default one."""
+    if "label" not in metrics.columns:
+        return metrics
+    for axis in (ENVIRONMENT_AXIS, ENGINE_AXIS):
+        if axis not in metrics.columns:
+            continue
+        values = set(nominal(metrics)[axis].unique().to_list()) or ({ENGINES[0]} if axis == ENGINE_AXIS else set())
+        metrics = _strip_axis(metrics, axis, values)
+    return metrics
 
 
 @dataclass(frozen=True)
@@ -917,7 +937,8 @@ def groups(metrics: pl.DataFrame, axis: str) -> list[tuple[Group, pl.DataFrame]]
             frame = frame.filter(pl.col(ENVIRONMENT_AXIS).is_in(list(headline_values(metrics))))
         if nominal(frame).height == 0:
             continue  # a value that only sweeps beside another axis (a Kdf set with the noise) is no column
-        out.append((Group(axis, value, value in headline, frame.height), frame))
+        own = int((frame[axis] == value).sum())  # the default gains' column also reads the other sets' trials
+        out.append((Group(axis, value, value in headline, own), frame))
     return out
 
 

@@ -218,6 +218,28 @@ def test_friction_degrades_impedance__fails_reversed():
     assert verdict(rows, "friction_degrades_impedance") == C.NOT_REPRODUCED
 
 
+def test_the_whole_run_reads_pairs_on_a_grid_naming_the_headline_stiffness_or_the_default_engine():
+    """Friction pairs whose friction-off half also names the stiffness (at the unlabelled trials'
+    1e5 N/m) or the engine (in a run where every trial names it: the default, chipmunk) are judged in
+    the whole-run table as in that value's column; a friction-off half at another value is not."""
+    on, off = {"tracking_rmse_m": 0.009, **fitted(0.7, 1, 1)}, {"tracking_rmse_m": 0.001, **fitted(0.98, 1, 1)}
+    with_friction, without = friction_rows("impedance", on, off)[0::2], friction_rows("impedance", on, off)[1::2]
+    stiffness = "env_stiffness_n_per_m"
+
+    def named(rows, axis, value, fragment):
+        return [{**r, axis: value, "label": "-".join(f for f in (r.get("label", ""), fragment) if f)} for r in rows]
+
+    nominal_on = [{**r, stiffness: 1e5} for r in with_friction]
+    assert verdict(nominal_on + named(without, stiffness, 1e5, "env_stiffness_n_per_m100000"),
+                   "friction_degrades_impedance") == C.REPRODUCED
+    assert verdict(nominal_on + named(without, stiffness, 1e6, "env_stiffness_n_per_m1e+06"),
+                   "friction_degrades_impedance") == C.NOT_TESTED
+    assert verdict(named(with_friction, "engine", "chipmunk", "enginechipmunk")
+                   + named(without, "engine", "chipmunk", "enginechipmunk"), "friction_degrades_impedance") == C.REPRODUCED
+    assert verdict(named(with_friction, "engine", "chipmunk", "enginechipmunk")
+                   + named(without, "engine", "mujoco", "enginemujoco"), "friction_degrades_impedance") == C.NOT_TESTED
+
+
 def free_space(inner_on: float, inner_off: float, plain_on: float = 0.009, plain_off: float = 0.001) -> list[dict]:
     return (friction_rows("impedance", {"tracking_rmse_m": plain_on}, {"tracking_rmse_m": plain_off})
             + friction_rows("impedance_inner", {"tracking_rmse_m": inner_on}, {"tracking_rmse_m": inner_off}))
@@ -398,3 +420,13 @@ def test_two_seeds_give_different_sensor_noise_in_a_real_trial(tmp_path):
     sigma = 0.3  # sensor_noise_n's default
     assert np.std(difference) > 0.5 * sigma  # independent draws: about sqrt 2 x the filtered noise
     assert all(np.std(np.diff(r)) > 0.1 * sigma for r in residuals)  # each reading is noisy
+
+
+def test_a_gain_set_column_counts_its_own_trials():
+    """The default gains' column also reads the other sets' trials (labelled); its count is its own."""
+    common = {"controller": "impedance", "env_stiffness_n_per_m": 1e5}
+    rows = ([{**common, "clearance_mm": c, "gain_set": "default"} for c in CLEARANCES]
+            + [{**common, "clearance_mm": c, "gain_set": "tuned", "label": "gain_settuned", "seed": seed}
+               for c in CLEARANCES for seed in (0, 1)])
+    counts = {group.value: group.trials for group, _ in C.groups(table_of(rows), C.GAINS_AXIS)}
+    assert counts == {"default": 2, "tuned": 4}
