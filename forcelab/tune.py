@@ -10,6 +10,12 @@ its ``peak_contact_force_n`` (N) if it succeeded (``success``) and reached full 
 ``time_limit_s`` of contact (``insertion_time_s``), else ``PENALTY_N`` = 1000 N (a failed
 insertion, a trial beyond the time limit, or a missing metric).
 
+Stability first: a candidate is run only if the linear stability analysis (``trials.stability``,
+docs/stability.md) predicts it stable (margin > 0) at every operating point of the evaluation
+trials and of the plate at its default tilt, where a gain set is also used; a candidate predicted
+unstable scores ``PENALTY_N`` without running, so the search never returns gains the analysis
+says leave their stable region.
+
 The optimiser: ``scipy.optimize.differential_evolution`` with a fixed seed, ``polish=False``,
 the default gains (x = 0) as the first member of the initial population (``x0``), so the result
 is never worse than the defaults by the objective. Each candidate is run through
@@ -60,6 +66,7 @@ class Result:
     evaluations: int
     wall_s: float
     history: list = field(default_factory=list)  # (x, objective) per distinct candidate
+    unstable: list = field(default_factory=list)  # x of the candidates predicted unstable, not run
 
 
 def check(problem: Problem) -> None:
@@ -100,6 +107,25 @@ def spec_text(problem: Problem, gains: dict, name: str = "tune") -> str:
     })
 
 
+def predicted_margin(problem: Problem, gains: dict) -> tuple[float, str]:
+    """The least stable predicted margin of ``gains`` over the operating points of the evaluation
+    trials and of the plate at its default tilt, and where it is (scene, condition, point)."""
+    from trials.params import TrialParams
+    from trials.stability import least_stable, predictions
+    from trials.tasks import build
+
+    trials = [TrialParams(controller=problem.controller, scene="peg", seed=problem.seed, speed_mps=problem.speed_mps,
+                          clearance_mm=c, misalignment_mm=m, gains=gains)
+              for c in problem.clearances_mm for m in problem.misalignments_mm]
+    trials.append(TrialParams(controller=problem.controller, scene="plate", gains=gains))
+    worst = (math.inf, "")
+    for params in trials:
+        point, stability = least_stable(predictions(build(params)))
+        if stability.margin < worst[0]:
+            worst = (stability.margin, f"{params.trial_id.rsplit('-', 2)[0]}, {point}")
+    return worst
+
+
 def objective(rows: list[dict], time_limit_s: float) -> float:
     """The stated objective of one candidate from its metrics rows (see the module docstring)."""
     if not rows:
@@ -135,6 +161,7 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
     n_trials = len(problem.clearances_mm) * len(problem.misalignments_mm)
     cache: dict[tuple, float] = {}
     history: list = []
+    unstable: list = []
     started = time.perf_counter()
 
     def evaluate(x) -> float:
@@ -142,15 +169,21 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
         if key in cache:
             return cache[key]
         gains = gains_at(problem, x)
-        rundir = scratch / f"eval-{len(cache):04d}"
-        spec = parse(spec_text(problem, gains, rundir.name), rundir.name)
-        # read for their metrics only: no recordings (forcelab view derives one from a kept log)
-        run_batch(spec, rundir, workers=min(workers or 2, n_trials), force=True, recordings=False)
-        value = objective(compute_metrics(rundir).to_dicts(), problem.time_limit_s)
+        margin, where = predicted_margin(problem, gains)
+        if margin <= 0:
+            value, outcome = PENALTY_N, f"predicted unstable (margin {margin:+.3g} at {where}): not run"
+            unstable.append(list(key))
+        else:
+            rundir = scratch / f"eval-{len(cache):04d}"
+            spec = parse(spec_text(problem, gains, rundir.name), rundir.name)
+            # read for their metrics only: no recordings (forcelab view derives one from a kept log)
+            run_batch(spec, rundir, workers=min(workers or 2, n_trials), force=True, recordings=False)
+            value = objective(compute_metrics(rundir).to_dicts(), problem.time_limit_s)
+            outcome = f"{value:.3f}"
         cache[key] = value
         history.append((list(key), value))
         if log is not None:
-            log(f"  eval {len(cache):3d}: {gains} -> {value:.3f}")
+            log(f"  eval {len(cache):3d}: {gains} -> {outcome}")
         return value
 
     default_value = evaluate(np.zeros(len(names)))
@@ -159,7 +192,7 @@ def tune(problem: Problem, scratch: Path, *, popsize: int = 4, maxiter: int = 2,
                            init="latinhypercube")
     best_x, best = min(history, key=lambda item: (item[1], sum(abs(v) for v in item[0])))
     return Result(problem.controller, names, gains_at(problem, best_x), best, default_value,
-                  len(cache), time.perf_counter() - started, history)
+                  len(cache), time.perf_counter() - started, history, unstable)
 
 
 def fragment(problem: Problem, result: Result) -> str:
@@ -173,7 +206,8 @@ def fragment(problem: Problem, result: Result) -> str:
         f"{list(problem.misalignments_mm)} mm, seed {problem.seed}, {problem.speed_mps} m/s) of the peak contact",
         f"# force, {PENALTY_N:g} N for a failed insertion or one slower than {problem.time_limit_s:g} s",
         f"# tuned {result.objective:.4g}, defaults {result.default_objective:.4g}; "
-        f"{result.evaluations} candidates in {result.wall_s:.0f} s",
+        f"{result.evaluations} candidates in {result.wall_s:.0f} s, {len(result.unstable)} of them predicted "
+        "unstable and not run",
     ]
     body = dumps({
         "name": f"tuned-{result.controller}",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tomllib
 
+import polars as pl
 import pytest
 
 from analysis.pipeline import compute_metrics
@@ -55,3 +56,25 @@ def test_tune_tiny_problem(tmp_path):
     params = spec.validate()
     assert {p.gain_set for p in params} == {"default", "tuned"}
     assert all(p.gains == (first.gains if p.gain_set == "tuned" else {}) for p in params)
+
+
+def test_a_candidate_predicted_unstable_is_not_run_and_never_returned(monkeypatch, tmp_path):
+    """Md scaled 0.1-10x on impedance_inner: the analysis puts both ends outside the stable region
+    (0.1x: -1.6 on the peg along the wall; 3x and more: negative on the plate). Those candidates
+    score the penalty without a trial; the others run; the result is predicted stable."""
+    import forcelab.tune as T
+
+    problem = Problem("impedance_inner", ("md",), clearances_mm=(1.0,), misalignments_mm=(-4.0,))
+    assert T.predicted_margin(problem, T.gains_at(problem, [-1.0]))[0] < 0
+    assert T.predicted_margin(problem, T.gains_at(problem, [0.0]))[0] > 0
+    ran = []
+    monkeypatch.setattr(T, "run_batch", lambda spec, rundir, **kw: ran.append(spec.defaults))
+    monkeypatch.setattr("analysis.pipeline.compute_metrics", lambda rundir: pl.DataFrame(
+        [{"success": True, "peak_contact_force_n": 5.0, "insertion_time_s": 1.0}]))
+    result = T.tune(problem, tmp_path, popsize=3, maxiter=1, seed=0)
+    assert result.unstable, "the search met no candidate predicted unstable: the test tests nothing"
+    assert len(ran) == result.evaluations - len(result.unstable)
+    for x, value in result.history:
+        stable = T.predicted_margin(problem, T.gains_at(problem, x))[0] > 0
+        assert (value == PENALTY_N) == (not stable) and (x in result.unstable) == (not stable)
+    assert T.predicted_margin(problem, result.gains)[0] > 0
