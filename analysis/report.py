@@ -32,7 +32,8 @@ from contract.files import read_parquet, write_atomically
 
 from . import figures, naming, studies
 from .claims import (CALIBRATED, ENGINE_AXIS, ENVIRONMENT_AXIS, GAINS_AXIS, NOT_APPLICABLE, NOT_TESTED, TESTS,
-                     VERDICT_RULES, claims_by_group, claims_table, engine_dependent, holds_over, tally)
+                     VERDICT_RULES, claims_by_group, claims_table, engine_dependent, headline_trials, holds_over,
+                     tally)
 from .document import (Block, Cell, details, display_unit, fmt, h, img, num_cell, p, pre, render_html,
                        render_markdown, table)
 from .selection import figure_trials, nominal, ordered
@@ -103,7 +104,7 @@ def _aggregate(name: str, series: pl.Series) -> Cell:
 
 
 def _seeds_text(metrics: pl.DataFrame) -> str:
-    counts = nominal(metrics).group_by("controller", "scene", "clearance_mm", "tilt_deg").len()["len"]
+    counts = nominal(headline_trials(metrics)).group_by("controller", "scene", "clearance_mm", "tilt_deg").len()["len"]
     if counts.len() == 0:
         return "no nominal trial"
     lo, hi = int(counts.min()), int(counts.max())
@@ -434,6 +435,7 @@ def trial_figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, mapper: 
 
 
 def _figure_blocks(rundir: Path, out: Path, metrics: pl.DataFrame, mapper: Mapper) -> list[Block]:
+    metrics = headline_trials(metrics)  # the figures show the trials the claims table reads
     blocks = trial_figure_blocks(rundir, out, metrics, mapper)
     blocks.append(h(3, "Across conditions"))
     for draw, name, caption in (

@@ -430,3 +430,11 @@ def test_a_gain_set_column_counts_its_own_trials():
                for c in CLEARANCES for seed in (0, 1)])
     counts = {group.value: group.trials for group, _ in C.groups(table_of(rows), C.GAINS_AXIS)}
     assert counts == {"default": 2, "tuned": 4}
+
+
+def test_a_run_where_every_trial_names_the_engine_counts_the_default_engines_seeds():
+    from analysis.report import _seeds_text
+
+    rows = [{"controller": "impedance", "clearance_mm": c, "engine": engine, "label": f"engine{engine}", "seed": seed}
+            for c in CLEARANCES for engine in ("chipmunk", "mujoco") for seed in (0, 1)]
+    assert _seeds_text(table_of(rows)) == "2 seeds per condition"
