@@ -4,7 +4,7 @@ For each controller id the plate is pushed onto a spring-mounted wall and slid a
 closed-loop set-up of the tests), recording every tick's (state, Sensed, Reference). Those inputs
 are then replayed through ``controller.step`` and each call timed with perf_counter_ns.
 Prints ``<id>_tick_us_median``, ``<id>_tick_us_p99`` and ``rt_budget_us 1000``.
-Target: every median <= 20 us and every p99 <= 60 us. Run: ``python benchmarks/controller_tick.py``.
+Target: every median <= 15 us and every p99 <= 60 us. Run: ``python benchmarks/controller_tick.py``.
 """
 
 from __future__ import annotations
