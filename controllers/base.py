@@ -75,10 +75,10 @@ PEG_TASK = Task(force_axes=(False, True, False))  # section 3.2: Y position, Z f
 PLATE_TASK = Task(force_axes=(True, False, True))  # section 3.3: Z position, Y and theta force
 
 
-@dataclass(frozen=True)
-class ControllerState:
+class ControllerState(NamedTuple):
     """What the pipeline carries from one tick to the next, vectors as plain lists of floats, and
-    the law's own ``memory`` (its type is the law's)."""
+    the law's own ``memory`` (its type is the law's). A NamedTuple, like the tick's other records
+    (``signals.py``)."""
 
     f_filtered: list | None = None
     tau: list | None = None
@@ -107,7 +107,8 @@ class Ref(NamedTuple):
     fdd: list
 
 
-# --- 3-vector arithmetic on floats: numpy's per-call overhead would cost more than the maths.
+# --- 3-vector arithmetic on floats: numpy's per-call overhead would cost more than the maths. Per
+# axis, the laws zip their vectors (a third faster than indexing them over range(3)).
 
 
 def matvec(m: list, v: list) -> list:
@@ -148,8 +149,7 @@ def computed_torque(d: Dynamics, a: list, f_e: list) -> list:
     right). Hybrid laws pass only the force subspace's share of F_e (see ``hybrid.py``)."""
     jdq = d.jdot_qd
     m_x = matvec(d.M, solve3(d.J, [a[0] - jdq[0], a[1] - jdq[1], a[2] - jdq[2]]))
-    jt_f = transpose_matvec(d.J, f_e)
-    return [m_x[i] + d.h[i] + d.G[i] + jt_f[i] for i in range(3)]
+    return [m + h + g + f for m, h, g, f in zip(m_x, d.h, d.G, transpose_matvec(d.J, f_e))]
 
 
 def per_axis(task: Task, stiff, compliant) -> list:
@@ -217,17 +217,17 @@ class Controller:
         m0, m1, m2 = self._tau_max
         t0, t1, t2 = tau
         clipped = [min(max(t0, -m0), m0), min(max(t1, -m1), m1), min(max(t2, -m2), m2)]
-        state = ControllerState(f_e, clipped, x_rate, memory)
-        out = np.array((clipped, x_r, selection, f_e))  # one allocation for the four outputs
         saturated = (clipped[0] != t0, clipped[1] != t1, clipped[2] != t2)
-        return Command(out[0], out[1], out[2], out[3], saturated, clipped_reading, fault), state
+        out = np.array((clipped, x_r, selection, f_e))  # one allocation for the four outputs
+        return (Command(out[0], out[1], out[2], out[3], saturated, clipped_reading, fault),
+                ControllerState(f_e, clipped, x_rate, memory))
 
     def _tcp_accel(self, state: ControllerState, x_rate: list) -> list | None:
         """The TCP's acceleration over the last tick, from the change of J q' (None on the first)."""
         if state.x_rate is None:
             return None
         previous, dt = state.x_rate, self.dt
-        return [(x_rate[i] - previous[i]) / dt for i in range(3)]
+        return [(now - before) / dt for now, before in zip(x_rate, previous)]
 
     def _hold(self, state: ControllerState, ref: Reference, fault: str, sensor_clipped: bool) -> Command:
         """Inputs the law cannot use: repeat the last torque (zero if none), bounded, and say why."""

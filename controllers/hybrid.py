@@ -20,9 +20,6 @@ approach slow.
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import NamedTuple
-
 import math
 from typing import NamedTuple
 
@@ -81,12 +78,13 @@ def force_subspace(s: list, f_e: list) -> list:
     own and became a ~10 Hz limit cycle of 0.12 mm RMS at every tilt; with (I - S) F_e, 0.0 mm.
     eq. 15 keeps the full J^T F_e: it has no integral action, and there the uncompensated friction's
     coupling through M_x left 8.4 instead of 10 N on the wall (tests/test_controllers.py)."""
-    return [(1.0 - s[i]) * f_e[i] for i in range(3)]
+    return [(1.0 - s_i) * f for s_i, f in zip(s, f_e)]
 
 
 def position_acceleration(ref: Ref, x, x_rate, kp, kd) -> list:
     """eq. 14: a_T = Xd'' + Kpp (Xd - X) + Kdp (Xd' - X')."""
-    return [ref.xdd[i] + kp[i] * (ref.x[i] - x[i]) + kd[i] * (ref.xd[i] - x_rate[i]) for i in range(3)]
+    return [xdd_d + kp_i * (x_d - x_i) + kd_i * (xd_d - xd_i)
+            for xdd_d, kp_i, x_d, x_i, kd_i, xd_d, xd_i in zip(ref.xdd, kp, ref.x, x, kd, ref.xd, x_rate)]
 
 
 class _Hybrid(Controller):
@@ -135,10 +133,11 @@ class HybridPF(_Hybrid):
     def law(self, memory: Switch, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         g = self.gains
         switch, s, a_t = self.switched_position_law(memory, d, x_rate, ref)
-        c, kv = g.force_compliance, g.kvf
-        a_n = [c[i] * (ref.fdd[i] + g.kpf * (ref.f[i] - f_e[i]) + g.kdf * (ref.fd[i] - f_rate[i])) - kv[i] * x_rate[i]
-               for i in range(3)]  # eq. 15
-        a = [s[i] * a_t[i] + (1.0 - s[i]) * a_n[i] for i in range(3)]
+        kpf, kdf = g.kpf, g.kdf
+        a_n = [c * (fdd_d + kpf * (f_d - f) + kdf * (fd_d - fd)) - kv * xd
+               for c, fdd_d, f_d, f, fd_d, fd, kv, xd in zip(g.force_compliance, ref.fdd, ref.f, f_e, ref.fd, f_rate,
+                                                             g.kvf, x_rate)]  # eq. 15
+        a = [s_i * a_t_i + (1.0 - s_i) * a_n_i for s_i, a_t_i, a_n_i in zip(s, a_t, a_n)]
         return LawOutput(computed_torque(d, a, f_e), ref.x, s, switch)
 
 
@@ -197,6 +196,6 @@ class HybridImpedance(_Hybrid):
         switch, s, a_t = self.switched_position_law(memory.switch, d, x_rate, ref)
         r, xdd_r = new_reference(memory.reference, ref, f_e, self._md, self._bd, self._kd, self.dt)  # eq. 11
         a_f = inner_loop_acceleration(r, xdd_r, d.x, x_rate, self._inner_kp, self._inner_kd)  # eq. 12
-        a = [s[i] * a_t[i] + (1.0 - s[i]) * a_f[i] for i in range(3)]
-        x_logged = [r.x_r[i] if s[i] < 1.0 else ref.x[i] for i in range(3)]
+        a = [s_i * a_t_i + (1.0 - s_i) * a_f_i for s_i, a_t_i, a_f_i in zip(s, a_t, a_f)]
+        x_logged = [x_r if s_i < 1.0 else x_d for s_i, x_r, x_d in zip(s, r.x_r, ref.x)]
         return LawOutput(computed_torque(d, a, force_subspace(s, f_e)), x_logged, s, SwitchAndReference(switch, r))

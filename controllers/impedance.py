@@ -14,7 +14,8 @@ from .model import Dynamics
 def target_acceleration(ref: Ref, x, xd, f_e, md, bd, kd) -> list:
     """The acceleration that realises eq. 8, Md (Xd'' - X'') + Bd (Xd' - X') + Kd (Xd - X) = F_e,
     solved for X'' (per axis: the impedance matrices are diagonal)."""
-    return [ref.xdd[i] + (bd[i] * (ref.xd[i] - xd[i]) + kd[i] * (ref.x[i] - x[i]) - f_e[i]) / md[i] for i in range(3)]
+    return [xdd_d + (bd_i * (xd_d - xd_i) + kd_i * (x_d - x_i) - f) / md_i
+            for xdd_d, bd_i, xd_d, xd_i, kd_i, x_d, x_i, f, md_i in zip(ref.xdd, bd, ref.xd, xd, kd, ref.x, x, f_e, md)]
 
 
 def impedance_matrices(md, kd) -> tuple[list, list, list]:
@@ -35,14 +36,15 @@ def new_reference(previous: "NewReference | None", ref: Ref, f_e, md, bd, kd, dt
     tick: in free space X_r stays on X_d)."""
     x_r, xd_r = (ref.x, ref.xd) if previous is None else previous
     xdd_r = target_acceleration(ref, x_r, xd_r, f_e, md, bd, kd)
-    xd_r = [xd_r[i] + xdd_r[i] * dt for i in range(3)]
-    return NewReference([x_r[i] + xd_r[i] * dt for i in range(3)], xd_r), xdd_r
+    xd_r = [v + a * dt for v, a in zip(xd_r, xdd_r)]
+    return NewReference([p + v * dt for p, v in zip(x_r, xd_r)], xd_r), xdd_r
 
 
 def inner_loop_acceleration(r: NewReference, xdd_r: list, x, x_rate, kp, kd) -> list:
     """eq. 12's bracket: Xr'' + Kp (Xr - X) + Kd_i (Xr' - X'), X_r'' fed forward (see
     ``ImpedanceInner``)."""
-    return [xdd_r[i] + kp[i] * (r.x_r[i] - x[i]) + kd[i] * (r.xd_r[i] - x_rate[i]) for i in range(3)]
+    return [xdd_r_i + kp_i * (x_r - x_i) + kd_i * (xd_r - xd_i)
+            for xdd_r_i, kp_i, x_r, x_i, kd_i, xd_r, xd_i in zip(xdd_r, kp, r.x_r, x, kd, r.xd_r, x_rate)]
 
 
 class _ImpedanceLaw(Controller):

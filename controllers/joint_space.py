@@ -5,12 +5,12 @@ from __future__ import annotations
 
 from .base import Controller, LawOutput, Ref, matvec, per_axis, solve3, transpose_matvec
 from .gains import ImplicitGains, JointPDGains
-from .model import Dynamics, ik, kinematics_lists
+from .model import Dynamics, ik_lists, kinematics_lists
 
 
 def desired_joint_state(model, ref: Ref) -> tuple[list, list]:
     """theta_d = IK(X_d) and theta_d-dot = J(theta_d)^-1 Xd-dot (eq. 3)."""
-    theta_d = ik(model, ref.x).tolist()
+    theta_d = ik_lists(model, ref.x)
     return theta_d, solve3(kinematics_lists(model, theta_d)[1], ref.xd)
 
 
@@ -29,7 +29,8 @@ class JointPD(Controller):
     def law(self, memory, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
         kp, kv, g = self._kp, self._kv, d.G
-        tau = [kp[i] * (theta_d[i] - q[i]) + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
+        tau = [kp_i * (th_d - th) + kv_i * (th_d_rate - th_rate) + g_i
+               for kp_i, th_d, th, kv_i, th_d_rate, th_rate, g_i in zip(kp, theta_d, q, kv, theta_d_rate, qd, g)]
         return LawOutput(tau, ref.x, [1.0, 1.0, 1.0])
 
 
@@ -48,8 +49,9 @@ class Implicit(Controller):
 
     def law(self, memory, t, d: Dynamics, q, qd, x_rate, ref: Ref, f_e, f_rate) -> LawOutput:
         theta_d, theta_d_rate = desired_joint_state(self.model, ref)
-        dx = matvec(d.J, [theta_d[i] - q[i] for i in range(3)])  # J (theta_d - theta)
-        spring = transpose_matvec(d.J, [self._kpx[i] * dx[i] for i in range(3)])
+        dx = matvec(d.J, [th_d - th for th_d, th in zip(theta_d, q)])  # J (theta_d - theta)
+        spring = transpose_matvec(d.J, [k * e for k, e in zip(self._kpx, dx)])
         kv, g = self._kv, d.G
-        tau = [spring[i] + kv[i] * (theta_d_rate[i] - qd[i]) + g[i] for i in range(3)]
+        tau = [sp + kv_i * (th_d_rate - th_rate) + g_i
+               for sp, kv_i, th_d_rate, th_rate, g_i in zip(spring, kv, theta_d_rate, qd, g)]
         return LawOutput(tau, ref.x, [1.0, 1.0, 1.0])

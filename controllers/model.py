@@ -462,8 +462,9 @@ def _wrap_angle(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def ik(model: ArmModel, pose, elbow_up: bool = True) -> np.ndarray:
-    """Analytic inverse kinematics of the planar 3R: the q with fk(model, q) = pose.
+def ik_lists(model: ArmModel, pose, elbow_up: bool = True) -> list:
+    """Analytic inverse kinematics of the planar 3R, as a list (the control path; :func:`ik` as an
+    array): the q with fk(model, q) = pose.
 
     The TCP pose fixes the wrist (joint 3) position; joints 1-2 then form a two-link arm with
     cos q2 = (r^2 - l1^2 - l2^2) / (2 l1 l2), r the base-to-wrist distance.
@@ -479,7 +480,7 @@ def ik(model: ArmModel, pose, elbow_up: bool = True) -> np.ndarray:
 
     Returns
     -------
-    ndarray, shape (3,)
+    list of 3 floats
         q [rad]: q1 and q3 wrapped into [-pi, pi), q2 in [-pi, pi]. Joint limits are not checked.
 
     Raises
@@ -488,8 +489,8 @@ def ik(model: ArmModel, pose, elbow_up: bool = True) -> np.ndarray:
         If the pose is not finite or its wrist point is out of the arm's reach.
     """
     k = model._coefficients
-    y, z, theta = (float(v) for v in _floats(pose))
-    if not all(math.isfinite(v) for v in (y, z, theta)):
+    y, z, theta = map(float, _floats(pose))
+    if not all(map(math.isfinite, (y, z, theta))):
         raise ValueError(f"ik: pose must be three finite numbers, got {pose!r}")
     wrist_y = y - k.base_y - k.reach3 * cos(theta)
     wrist_z = z - k.base_z - k.reach3 * sin(theta)
@@ -505,7 +506,12 @@ def ik(model: ArmModel, pose, elbow_up: bool = True) -> np.ndarray:
         q2 = -q2
     q1 = math.atan2(wrist_z, wrist_y) - math.atan2(k.l2 * sin(q2), k.l1 + k.l2 * cos(q2))
     q3 = theta - q1 - q2
-    return np.array([_wrap_angle(q1), q2, _wrap_angle(q3)])
+    return [_wrap_angle(q1), q2, _wrap_angle(q3)]
+
+
+def ik(model: ArmModel, pose, elbow_up: bool = True) -> np.ndarray:
+    """:func:`ik_lists` as an array, shape (3,)."""
+    return np.array(ik_lists(model, pose, elbow_up))
 
 
 __all__ = [
@@ -517,6 +523,7 @@ __all__ = [
     "forward_dynamics",
     "gravity",
     "ik",
+    "ik_lists",
     "jacobian",
     "jdot_qd",
     "mass_matrix",
