@@ -125,7 +125,7 @@ def run_trial(params: TrialParams, rundir: Path | None, *, record: bool = True, 
         rates = qd.tolist()  # floats: these checks run every tick
         if not math.isfinite(sum(observation.q.tolist()) + sum(rates)):
             raise TrialDiverged(f"non-finite joint state at t = {t:.3f} s", t)
-        if max(abs(r) for r in rates) > RUNAWAY_RAD_S:
+        if max(map(abs, rates)) > RUNAWAY_RAD_S:
             raise TrialDiverged(f"runaway: a joint passed {RUNAWAY_RAD_S:g} rad/s at t = {t:.3f} s", t)
         tcp_y, tcp_z, _ = observation.ee.tolist()
         if math.hypot(tcp_y - base_y, tcp_z - base_z) > reach_limit:

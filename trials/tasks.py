@@ -21,6 +21,8 @@ from .scenes import SCENE_KINDS
 from .trajectory import cruise_distance, cruise_duration
 
 RAMP_S = 0.5
+_ZERO = np.zeros(3)  # F_d's rates in every Reference: one read-only array, not one a tick
+_ZERO.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -57,9 +59,8 @@ class TrialSetup:
     def reference(self, t: float) -> C.Reference:
         x0, u, distance = self._path
         s, sd, sdd = cruise_distance(distance, self.params.speed_mps, RAMP_S, t)
-        zero = np.zeros(3)
         return C.Reference(np.array([a + s * b for a, b in zip(x0, u)]), np.array([sd * b for b in u]),
-                           np.array([sdd * b for b in u]), self.force, zero, zero)
+                           np.array([sdd * b for b in u]), self.force, _ZERO, _ZERO)
 
 
 def build(params: TrialParams) -> TrialSetup:

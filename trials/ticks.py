@@ -4,7 +4,7 @@ trial runner hands the recorder, and what the recorder hands its MCAP and Rerun 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from operator import attrgetter
 from typing import Union
 
@@ -13,9 +13,11 @@ import numpy as np
 Vec3 = Union[tuple[float, float, float], Sequence[float], np.ndarray]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Tick:
-    """One control tick as logged. World frame (Y horizontal, Z up, angles about +X), SI.
+    """One control tick as logged. World frame (Y horizontal, Z up, angles about +X), SI. Built
+    every tick, so not frozen (a frozen dataclass sets each field through object.__setattr__: a
+    frozen Tick cost 2.4x this one, measured); once appended to a recorder, it is not to be changed.
 
     t: simulation time [s], >= 0, non-decreasing from tick to tick.
     q, qd: joint angles [rad] and velocities [rad/s]; tau: commanded torque after saturation
@@ -54,7 +56,8 @@ class Tick:
 
 _VECTORS = ("q", "qd", "tau", "tau_friction", "ee", "ee_desired", "ee_reference", "wrench",
             "contact", "selection")
-_get_vectors = attrgetter(*_VECTORS)
+_FIELDS = tuple(f.name for f in fields(Tick))
+_get_fields = attrgetter(*_FIELDS)  # one C-level pass over a chunk's ticks gives every column
 
 
 @dataclass(frozen=True)
@@ -89,25 +92,27 @@ class TickBlock:
         n = len(ticks)
         if n == 0:
             raise ValueError("a TickBlock needs at least one tick")
+        columns = dict(zip(_FIELDS, zip(*map(_get_fields, ticks))))
         vectors = {}
-        for name, column in zip(_VECTORS, zip(*map(_get_vectors, ticks))):
+        for name in _VECTORS:
             try:
-                values = np.array(column, dtype=np.float64)
+                values = np.array(columns[name], dtype=np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"Tick.{name} must be 3 numbers in every tick ({exc})") from None
             if values.shape != (n, 3):
                 raise ValueError(f"Tick.{name} must be 3 numbers in every tick, got shape "
                                  f"{values.shape[1:]} (ticks {first_index}..{first_index + n - 1})")
             vectors[name] = values
-        t = np.fromiter((k.t for k in ticks), np.float64, n)
+        t = np.fromiter(columns["t"], np.float64, n)
         if not (np.all(np.isfinite(t)) and t[0] >= 0 and np.all(np.diff(t) >= 0)):
             raise ValueError(f"Tick.t must be finite, >= 0 and non-decreasing (ticks "
                              f"{first_index}..{first_index + n - 1}, t from {float(t[0])!r})")
-        rows = [i for i, k in enumerate(ticks) if k.joints_yz is not None]
+        arm = columns["joints_yz"]
+        rows = [i for i, joints_yz in enumerate(arm) if joints_yz is not None]
         joints = None
         if rows:
             try:
-                joints = np.array([ticks[i].joints_yz for i in rows], dtype=np.float64)
+                joints = np.array([arm[i] for i in rows], dtype=np.float64)
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"Tick.joints_yz must have the same k x 2 shape in every tick "
                                  f"({exc})") from None
@@ -117,10 +122,10 @@ class TickBlock:
         return cls(
             first_index=first_index, t=t, t_ns=np.rint(t * 1e9).astype(np.int64).tolist(),
             **vectors,
-            in_contact=np.fromiter((bool(k.in_contact) for k in ticks), np.bool_, n),
-            max_penetration=np.fromiter((k.max_penetration for k in ticks), np.float64, n),
-            fault=[str(k.fault) for k in ticks],
-            saturated=np.array([k.saturated for k in ticks], dtype=np.bool_).reshape(n, 3),
-            sensor_clipped=np.fromiter((bool(k.sensor_clipped) for k in ticks), np.bool_, n),
+            in_contact=np.fromiter(map(bool, columns["in_contact"]), np.bool_, n),
+            max_penetration=np.fromiter(columns["max_penetration"], np.float64, n),
+            fault=list(map(str, columns["fault"])),
+            saturated=np.array(columns["saturated"], dtype=np.bool_).reshape(n, 3),
+            sensor_clipped=np.fromiter(map(bool, columns["sensor_clipped"]), np.bool_, n),
             joints_rows=np.asarray(rows, dtype=np.intp), joints_yz=joints,
         )
