@@ -14,9 +14,8 @@ Prints ``name value unit`` lines: ``plant_tick_us`` and ``full_tick_us`` (median
 ``tick_ratio`` (the second over the first) with its spread over the rounds, the per-tick cost and
 share of the full tick of each part from the timed run (``law``, the whole controller step with its
 sensor conversion and filter; ``recorder``; ``glue``, everything else: reference, the runner's
-checks, the ``Tick``, the loop), ``timing_overhead_us`` (what timing the parts added to that run's
-tick: glue is overstated by about as much) and ``trial_fixed_ms``, a trial's set-up and file
-completion outside its ticks. Every time is CPU time of the process (``process_time_ns``, all its
+checks, the ``Tick``, the loop, and the timing's own cost) and ``trial_fixed_ms``, a trial's set-up
+and file completion outside its ticks. Every time is CPU time of the process (``process_time_ns``, all its
 threads): on a loaded machine wall time mostly measures the other processes. Target:
 ``tick_ratio`` <= 1.4. Run: ``python benchmarks/tick.py``.
 """
@@ -154,8 +153,6 @@ def main() -> None:
                         ("glue", glue)):
         print(f"{name}_us_per_tick {total / n / 1e3:.1f} us")
         print(f"{name}_share {total / timed_full:.3f} fraction")
-    # what the timing of the parts added to the timed run's tick, all of it counted as glue above
-    print(f"timing_overhead_us {timed_full / n / 1e3 - full:.1f} us")
     print(f"trial_fixed_ms {statistics.median(fixed_ms):.0f} ms")
 
 
