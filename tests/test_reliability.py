@@ -173,7 +173,9 @@ def test_the_index_reads_whole_while_another_thread_replaces_it(tmp_path):
 
 def test_ray_gets_absolute_paths_and_starts_its_own_instance_beside_a_running_one(tmp_path, monkeypatch):
     """With a Ray cluster already running on this machine and a relative --out: a new local
-    instance runs the trials, and the logs land in the run directory, not in the workers' own."""
+    instance runs the trials, two at once, and the logs land in the run directory, not in the
+    workers' own; through either instance they are the local executor's, message for message.
+    (The suite's only Ray test: each Ray instance costs seconds to start and stop.)"""
     ray = pytest.importorskip("ray", reason="the Ray executor is optional")
     port = _free_port()
     started = subprocess.run(["ray", "start", "--head", f"--port={port}", "--num-cpus=1", "--include-dashboard=false"],
@@ -183,15 +185,19 @@ def test_ray_gets_absolute_paths_and_starts_its_own_instance_beside_a_running_on
     try:
         monkeypatch.chdir(tmp_path)
         spec = parse(plate_spec(tilts=(2.0,), hold=0.05))
-        summary = run_batch(spec, Path("relative/run"), workers=1, executor="ray")
-        assert (summary.ok, summary.error) == (2, 0)
+        summary = run_batch(spec, Path("relative/run"), workers=2, executor="ray")
+        assert (summary.ok, summary.diverged, summary.error) == (2, 0, 0)
         assert len(list((tmp_path / "relative" / "run" / "trials").glob("*.mcap"))) == 2
         assert not ray.is_initialized()
         summary = run_batch(spec, Path("relative/cluster"), workers=1, executor="ray", address=f"127.0.0.1:{port}")
-        assert (summary.ok, summary.error) == (2, 0)
+        assert (summary.ok, summary.diverged, summary.error) == (2, 0, 0)
         assert len(list((tmp_path / "relative" / "cluster" / "trials").glob("*.mcap"))) == 2
     finally:
         subprocess.run(["ray", "stop", "--force"], capture_output=True, timeout=120)
+    run_batch(spec, tmp_path / "local", workers=1)
+    local = specs.run_payloads(tmp_path / "local")
+    assert specs.run_payloads(tmp_path / "relative" / "run") == local
+    assert specs.run_payloads(tmp_path / "relative" / "cluster") == local
 
 
 def _free_port() -> int:

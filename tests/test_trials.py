@@ -9,11 +9,9 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import polars as pl
 import pytest
-from mcap.reader import make_reader
 
 from analysis.logs import read_trial
 from controllers.model import fk
@@ -25,6 +23,8 @@ from trials.rundir import trial_is_complete, trial_paths
 from trials.runner import run_trial
 from trials.spec import SpecError, load, parse
 from trials.tasks import build
+
+from specs import payloads, run_payloads
 
 SHORT = """
 [defaults]
@@ -46,15 +46,6 @@ DESIGN_TOPICS = {
     "/contact": {"fy", "fz", "mx", "in_contact", "max_penetration"},
     "/selection": {"s0", "s1", "s2"},
 }
-
-
-def payloads(mcap_path: Path) -> list[tuple[str, int, bytes]]:
-    with open(mcap_path, "rb") as stream:
-        return [(c.topic, m.log_time, m.data) for _, c, m in make_reader(stream).iter_messages()]
-
-
-def run_payloads(rundir: Path) -> dict[str, list]:
-    return {p.stem: payloads(p) for p in sorted((rundir / "trials").glob("*.mcap"))}
 
 
 def test_the_paper_preset_covers_every_controller_clearance_and_tilt():
@@ -240,15 +231,6 @@ def test_without_recordings_a_run_writes_the_same_logs_and_no_rrd_and_a_resume_k
     assert summary.recordings and sorted(p.stem for p in (out / "trials").glob("*.rrd")) == ids
     run_batch(spec, out, workers=1, recordings=False, force=True)  # no recording outlives its log
     assert sorted(p.name for p in (out / "trials").iterdir()) == [f"{i}.mcap" for i in ids]
-
-
-def test_two_trials_through_the_ray_executor(tmp_path):
-    pytest.importorskip("ray", reason="Ray is the optional executor: pip install 'forcelab[ray]'")
-    spec = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
-    summary = run_batch(spec, tmp_path / "ray", workers=2, executor="ray")
-    assert (summary.ok, summary.diverged, summary.error) == (2, 0, 0)
-    run_batch(spec, tmp_path / "local", workers=1)
-    assert run_payloads(tmp_path / "ray") == run_payloads(tmp_path / "local")
 
 
 def test_rerun_verifies_a_produced_recording(tmp_path):
