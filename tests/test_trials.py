@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import polars as pl
 import pytest
@@ -46,6 +47,16 @@ DESIGN_TOPICS = {
     "/contact": {"fy", "fz", "mx", "in_contact", "max_penetration"},
     "/selection": {"s0", "s1", "s2"},
 }
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory) -> Path:
+    """SHORT run whole on one worker, the run the tests below compare with: read only (a test
+    that changes a run changes a copy)."""
+    rundir = tmp_path_factory.mktemp("short") / "run"
+    summary = run_batch(parse(SHORT), rundir, workers=1)
+    assert (summary.ok, summary.diverged, summary.error) == (4, 0, 0)
+    return rundir
 
 
 def test_the_paper_preset_covers_every_controller_clearance_and_tilt():
@@ -117,12 +128,10 @@ def test_the_same_trial_twice_gives_identical_messages(tmp_path):
     assert len(first) > 7000 and first == second
 
 
-def test_one_and_two_workers_give_the_same_results(tmp_path):
-    spec = parse(SHORT)
-    for workers in (1, 2):
-        summary = run_batch(spec, tmp_path / f"w{workers}", workers=workers)
-        assert (summary.ok, summary.diverged, summary.error) == (4, 0, 0)
-    assert run_payloads(tmp_path / "w1") == run_payloads(tmp_path / "w2")
+def test_one_and_two_workers_give_the_same_results(tmp_path, short_run):
+    summary = run_batch(parse(SHORT), tmp_path / "w2", workers=2)
+    assert (summary.ok, summary.diverged, summary.error) == (4, 0, 0)
+    assert run_payloads(short_run) == run_payloads(tmp_path / "w2")
     index = pl.read_parquet(tmp_path / "w2" / "index.parquet")
     assert set(index["status"]) == {"ok"} and index.height == 4
 
@@ -142,23 +151,22 @@ def test_every_design_topic_is_logged_with_its_fields(tmp_path):
     assert log.topics["/contact"]["in_contact"].any()
 
 
-def test_a_truncated_log_is_not_counted_as_done(tmp_path):
+def test_a_truncated_log_is_not_counted_as_done(tmp_path, short_run):
     spec = parse(SHORT)
-    run_batch(spec, tmp_path, workers=1)
-    victim = trial_paths(tmp_path, spec.trials()[0].trial_id)[0]
+    rundir = shutil.copytree(short_run, tmp_path / "run")
+    victim = trial_paths(rundir, spec.trials()[0].trial_id)[0]
     size = victim.stat().st_size
     with open(victim, "r+b") as stream:
         stream.truncate(size // 2)
     assert not trial_is_complete(victim)
-    summary = run_batch(spec, tmp_path, workers=1)
+    summary = run_batch(spec, rundir, workers=1)
     assert (summary.skipped, summary.ok) == (3, 1)
     assert trial_is_complete(victim) and victim.stat().st_size == size
 
 
-def test_a_batch_killed_half_way_resumes_to_the_same_result(tmp_path):
+def test_a_batch_killed_half_way_resumes_to_the_same_result(tmp_path, short_run):
     spec_path = tmp_path / "short.toml"
     spec_path.write_text(SHORT)
-    run_batch(parse(SHORT), tmp_path / "whole", workers=1)
     killed = tmp_path / "killed"
     command = [sys.executable, "-m", "forcelab", "run", str(spec_path), "--out", str(killed), "--workers", "1"]
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -173,7 +181,7 @@ def test_a_batch_killed_half_way_resumes_to_the_same_result(tmp_path):
     assert result.returncode == 0, result.stderr
     assert f"{done_before} already done" in result.stdout
     assert not list((killed / "trials").glob("*.partial"))
-    assert run_payloads(killed) == run_payloads(tmp_path / "whole")
+    assert run_payloads(killed) == run_payloads(short_run)
 
 
 def test_ctrl_c_stops_the_pool_keeping_only_complete_logs_under_final_names(tmp_path):
@@ -198,13 +206,13 @@ def test_ctrl_c_stops_the_pool_keeping_only_complete_logs_under_final_names(tmp_
     assert f"{len(done)} already done" in result.stdout and len(read_index(out)) == 4
 
 
-def test_a_different_spec_is_refused_unless_forced(tmp_path):
-    run_batch(parse(SHORT), tmp_path, workers=1)
+def test_a_different_spec_is_refused_unless_forced(tmp_path, short_run):
+    rundir = shutil.copytree(short_run, tmp_path / "run")
     other = parse(SHORT.replace("tilt_deg = [1.0, 3.0]", "tilt_deg = [2.0]"))
     with pytest.raises(BadInput, match="holds a run of a different spec"):
-        run_batch(other, tmp_path, workers=1)
-    assert len(read_index(tmp_path)) == 4  # nothing lost
-    summary = run_batch(other, tmp_path, workers=1, force=True)
+        run_batch(other, rundir, workers=1)
+    assert len(read_index(rundir)) == 4  # nothing lost
+    summary = run_batch(other, rundir, workers=1, force=True)
     assert (summary.ok, summary.skipped) == (2, 0)
 
 
