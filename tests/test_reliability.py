@@ -319,7 +319,7 @@ def test_every_flag_of_every_command_has_help():
 def test_tune_leaves_no_scratch_behind_unless_asked(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     args = ["tune", "impedance_inner", "--gains", "kd_compliant", "--clearance-mm", "1", "--misalignment-mm", "-4",
-            "--popsize", "1", "--maxiter", "0", "--workers", "1"]
+            "--speed-mps", "0.05", "--popsize", "1", "--maxiter", "0", "--workers", "1"]
     assert main([*args, "--out", "g.toml"]) == 0
     assert "in a temporary directory, removed at the end" in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == ["g.toml"]

@@ -11,8 +11,9 @@ from trials.batch import run_batch
 from trials.spec import SpecError, parse
 from forcelab.tune import PENALTY_N, Problem, check, fragment, gains_at, objective, spec_text, tune
 
+# one trial a candidate, at the end-to-end tests' fast approach: seconds, not minutes
 TINY = Problem("impedance_inner", ("kd_compliant",), clearances_mm=(1.0,), misalignments_mm=(-4.0,),
-               speed_mps=0.03, time_limit_s=3.0)
+               speed_mps=0.05, time_limit_s=3.0)
 
 
 def test_objective_as_stated():
@@ -35,17 +36,18 @@ def test_gains_scale_whole_triples():
 
 
 def test_tune_tiny_problem(tmp_path):
-    first = tune(TINY, tmp_path / "a", popsize=1, maxiter=1, seed=3)
+    # the seeded initial population alone (maxiter 0): five candidates, the defaults among them
+    first = tune(TINY, tmp_path / "a", popsize=1, maxiter=0, seed=3)
     assert first.default_objective < PENALTY_N  # the defaults insert this peg
     assert first.evaluations >= 2
     # the numbers it reports are the objective of its gains, run afresh and measured from the logs
     assert first.history[0] == ([0.0], first.default_objective)  # the defaults were evaluated first
     for gains, reported in ((first.gains, first.objective), ({}, first.default_objective)):
         rundir = tmp_path / f"check-{len(gains)}"
-        run_batch(parse(spec_text(TINY, gains), "check"), rundir, workers=1)
+        run_batch(parse(spec_text(TINY, gains), "check"), rundir, workers=1, recordings=False)
         assert objective(compute_metrics(rundir).to_dicts(), TINY.time_limit_s) == reported
     assert first.objective == min(value for _, value in first.history)
-    second = tune(TINY, tmp_path / "b", popsize=1, maxiter=1, seed=3)
+    second = tune(TINY, tmp_path / "b", popsize=1, maxiter=0, seed=3)
     assert second.gains == first.gains and second.objective == first.objective
     assert second.history == first.history
     text = fragment(TINY, first)
