@@ -107,28 +107,21 @@ def test_a_second_run_into_a_held_directory_is_refused_and_a_dead_runs_lock_is_t
     assert (out / ".lock").read_text() == ""  # released
 
 
-def test_force_with_another_spec_removes_the_previous_trials(tmp_path):
+def test_force_with_another_spec_removes_the_previous_trials_and_says_how_many(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", str(_write(tmp_path / "a.toml", plate_spec())), "--out", str(out), "--workers", "1"]) == 0
     assert main(["report", str(out)]) == 0
     other = _write(tmp_path / "b.toml", plate_spec(tilts=(2.0,)))
     assert main(["run", str(other), "--out", str(out), "--workers", "1"]) == 2  # refused without --force
     assert len(list((out / "trials").glob("*.mcap"))) == 4
+    capsys.readouterr()
     assert main(["run", str(other), "--out", str(out), "--workers", "1", "--force"]) == 0
+    assert "--force removed the logs of 4 trials of the previous run" in capsys.readouterr().out
     files = sorted(p.name for p in (out / "trials").iterdir())
     assert files == sorted(f"plate-t2deg-{c}-s0.{ext}" for c in ("impedance_inner", "hybrid_impedance")
                            for ext in ("mcap", "rrd"))
     assert not (out / "metrics.parquet").exists() and not (out / "report").exists()
     assert sorted(read_index(out)) == sorted(Path(f).stem for f in files if f.endswith(".mcap"))
-
-
-def test_force_says_how_many_trials_it_removed(tmp_path, capsys):
-    out = tmp_path / "run"
-    main(["run", str(_write(tmp_path / "a.toml", plate_spec())), "--out", str(out), "--workers", "1"])
-    capsys.readouterr()
-    main(["run", str(_write(tmp_path / "b.toml", plate_spec(tilts=(2.0,)))), "--out", str(out), "--workers", "1",
-          "--force"])
-    assert "--force removed the logs of 4 trials of the previous run" in capsys.readouterr().out
 
 
 def _write(path: Path, text: str) -> Path:
@@ -137,8 +130,9 @@ def _write(path: Path, text: str) -> Path:
 
 
 def test_the_index_reads_whole_while_another_thread_replaces_it(tmp_path):
-    """2,000 reads against continuous atomic replacement of a 64-row index: not one read fails
-    or sees a mixture (every read has exactly one version's rows)."""
+    """300 reads against continuous atomic replacement of a 64-row index: not one read fails
+    or sees a mixture (every read has exactly one version's rows). Read by path instead, about a
+    quarter of the reads fail, the first of them within the first 40."""
     def rows(version: int) -> dict[str, dict]:
         return {f"t{k}": {"trial_id": f"t{k}", "status": "ok", "reason": "x" * (version % 50),
                           "ticks": version, "wall_s": float(k)} for k in range(64)}
@@ -155,7 +149,7 @@ def test_the_index_reads_whole_while_another_thread_replaces_it(tmp_path):
     thread = threading.Thread(target=writer)
     thread.start()
     try:
-        for _ in range(2000):
+        for _ in range(300):
             try:
                 index = read_index(tmp_path)
             except Exception as error:  # noqa: BLE001 - counted, then reported
