@@ -172,11 +172,11 @@ def test_ray_gets_absolute_paths_and_starts_its_own_instance_beside_a_running_on
     (The suite's only Ray test: each Ray instance costs seconds to start and stop.)"""
     ray = pytest.importorskip("ray", reason="the Ray executor is optional")
     port = _free_port()
-    started = subprocess.run(["ray", "start", "--head", f"--port={port}", "--num-cpus=1", "--include-dashboard=false"],
-                             capture_output=True, text=True, timeout=120)
-    if started.returncode != 0:
-        pytest.skip(f"ray start failed here: {started.stderr.strip()[-200:]}")
-    try:
+    try:  # a start that fails or times out may have left the cluster's first processes running
+        started = subprocess.run(["ray", "start", "--head", f"--port={port}", "--num-cpus=1",
+                                  "--include-dashboard=false"], capture_output=True, text=True, timeout=120)
+        if started.returncode != 0:
+            pytest.skip(f"ray start failed here: {started.stderr.strip()[-200:]}")
         monkeypatch.chdir(tmp_path)
         spec = parse(plate_spec(tilts=(2.0,), hold=0.05))
         summary = run_batch(spec, Path("relative/run"), workers=2, executor="ray")
